@@ -1,0 +1,117 @@
+"""Budgets: every size that differs between a test run, a laptop run and the thesis's run.
+
+One frozen :class:`Budget` holds them all; chapters read it in their first code cell with
+:func:`get_budget` and pass it (or its fields) explicitly into library calls. Nothing in the
+library reads the environment on its own.
+
+- ``ci``: every notebook executes in about a minute on 2 CPU cores (used by the tests).
+- ``cpu``: thesis-like results on a 2-core laptop; each chapter within minutes (the default).
+- ``full``: the thesis's own settings (Sections 5.5-5.8), meant for a GPU.
+
+Thesis: Sections 5.2, 5.5-5.8 (the ``full`` values are the thesis's).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+
+BUDGET_ENV_VAR = "LGP_BUDGET"
+DEFAULT_BUDGET = "cpu"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """All run sizes of the book. Field groups follow the chapters that use them."""
+
+    name: str
+    # Chapter "Gaussian processes" (Section 3.3)
+    gp_grid_points: int          # test inputs on [0, 10] for the 1-D figures (thesis: step 0.01)
+    gp_fit_iterations: int       # Adam steps for hyperparameter optimisation (Figs. 3.6, 3.7)
+    gp_mll_grid: int             # lengthscales on which the MLL terms are plotted (Section 3.3.5)
+    # Environments and data (Section 5.2)
+    train_rollouts: int          # rollouts for representation learning (Section 5.5)
+    val_rollouts: int
+    test_rollouts: int
+    rollout_length: int
+    # GP dynamics on physical states (Section 5.6): 15 x 75 at every budget
+    dynamics_rollouts: int
+    dynamics_length: int
+    dynamics_iterations: int
+    # Representation learning (Section 5.5)
+    ae_epochs: int
+    ae_batch_size: int
+    # Joint latent GP training (Section 5.7.2)
+    joint_sequences: int
+    joint_transitions: int       # transitions per sequence
+    joint_epochs: int
+    gp_evidence: int             # transitions in the GP evidence
+    joint_batch_size: int
+    # Planning (Section 5.8, Algorithm 1)
+    cem_horizon: int             # H
+    cem_iterations: int          # I
+    cem_candidates: int          # J
+    cem_elites: int              # K
+    control_steps: int           # MPC steps in the real environment (Table 5.4: 100)
+    # Repetitions
+    seeds: tuple[int, ...]
+
+    def replace(self, **changes) -> "Budget":
+        """A copy with some fields changed (e.g. a student trying more iterations)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f"Budget has no field(s) {sorted(unknown)}; "
+                             f"fields are {[f.name for f in dataclasses.fields(self)]}")
+        return dataclasses.replace(self, **changes)
+
+
+BUDGETS: dict[str, Budget] = {
+    "ci": Budget(
+        name="ci",
+        gp_grid_points=201, gp_fit_iterations=40, gp_mll_grid=25,
+        train_rollouts=8, val_rollouts=4, test_rollouts=4, rollout_length=30,
+        dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=20,
+        ae_epochs=2, ae_batch_size=64,
+        joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
+        joint_batch_size=64,
+        cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
+        seeds=(0,),
+    ),
+    "cpu": Budget(
+        name="cpu",
+        gp_grid_points=1001, gp_fit_iterations=300, gp_mll_grid=120,
+        train_rollouts=100, val_rollouts=20, test_rollouts=20, rollout_length=30,
+        dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=300,
+        ae_epochs=60, ae_batch_size=128,
+        joint_sequences=100, joint_transitions=30, joint_epochs=150, gp_evidence=1000,
+        joint_batch_size=256,
+        cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,
+        seeds=(1, 2, 3),
+    ),
+    "full": Budget(
+        name="full",
+        gp_grid_points=1001, gp_fit_iterations=500, gp_mll_grid=200,
+        train_rollouts=100, val_rollouts=50, test_rollouts=50, rollout_length=75,
+        dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=500,
+        ae_epochs=2000, ae_batch_size=1024,
+        joint_sequences=500, joint_transitions=30, joint_epochs=3000, gp_evidence=2000,
+        joint_batch_size=512,
+        cem_horizon=20, cem_iterations=10, cem_candidates=10000, cem_elites=100,
+        control_steps=100,
+        seeds=(1, 2, 3, 4, 5),
+    ),
+}
+
+
+def get_budget(name: str | None = None) -> Budget:
+    """Return the named budget; ``None`` reads ``$LGP_BUDGET`` and falls back to ``cpu``.
+
+    Raises ``ValueError`` listing the known names for anything else.
+    """
+    if name is None:
+        name = os.environ.get(BUDGET_ENV_VAR, "").strip() or DEFAULT_BUDGET
+    if not isinstance(name, str) or name not in BUDGETS:
+        source = f" (from ${BUDGET_ENV_VAR})" if os.environ.get(BUDGET_ENV_VAR) == name else ""
+        raise ValueError(f"unknown budget {name!r}{source}; choose one of "
+                         f"{', '.join(BUDGETS)} (e.g. LGP_BUDGET=ci for a quick run)")
+    return BUDGETS[name]

@@ -1,0 +1,393 @@
+"""Exact Gaussian process regression: E independent GPs on shared inputs.
+
+- Marginal log-likelihood, Eq. (3.3.13), with an analytic gradient (one custom autograd function,
+  no autograd through the Cholesky factorisation: that is what makes it fast).
+- Posterior mean and (co)variance, Eq. (3.3.11), with a deterministic mean function (Section 4.2).
+- Gamma hyperpriors, Eqs. (3.3.16)-(3.3.17), the signal-to-noise penalty, Eq. (5.4.1), and a
+  noise lower bound (Sections 5.4, 5.6).
+
+Conventions: ``lengthscale`` (E, D), ``outputscale`` = sigma_f^2 (E,), ``noise`` = sigma_n^2 (E,),
+each stored through a softplus (``noise = noise_bound + softplus(raw)``). GP linear algebra is
+float64 by default. Shapes: N training points, M test points, D input and E output dimensions.
+
+Caching: the Cholesky factor and K^-1 (y - mu) are cached until the data (``set_data``) or a
+hyperparameter (any in-place update, e.g. an optimiser step) changes. They are reused only where
+no gradient is needed (under ``torch.no_grad()`` or with nothing requiring grad); otherwise
+``predict`` builds a differentiable graph.
+
+Thesis: Section 3.3 (Eqs. 3.3.11-3.3.17), Section 4.2, Section 5.4 (Eq. 5.4.1), Section 5.6.
+Chapter: book/03_gaussian_processes.ipynb.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+from torch.autograd.function import once_differentiable
+from tqdm.auto import tqdm
+
+from .kernels import rbf
+from .linalg import safe_cholesky, sample_mvn
+
+LOG_2PI = math.log(2.0 * math.pi)
+FIX_HINT = ("Raise the noise lower bound (GP(..., noise_bound=1e-3)) or fit with the "
+            "signal-to-noise penalty (fit(..., snr_penalty=True), Eq. 5.4.1).")
+
+
+def inverse_softplus(x: torch.Tensor) -> torch.Tensor:
+    """softplus^-1(x) = x + log(1 - exp(-x)), stable for small and large x > 0."""
+    return x + torch.log(-torch.expm1(-x))
+
+
+def gamma_log_prob(x: torch.Tensor, concentration: float, rate: float) -> torch.Tensor:
+    """Log density of Gamma(alpha=concentration, beta=rate) at x > 0, Eq. (3.3.17).
+
+    Eq. (3.3.17) is p(x) = beta^alpha / Gamma(alpha) x^(alpha-1) exp(-beta x). The thesis calls
+    beta the "scale", but in this density beta multiplies x, so it is the *rate* (mean alpha/beta),
+    which is also GPyTorch's GammaPrior(concentration, rate) that the thesis used. Fig. 3.7 agrees:
+    Gamma(1, 100) "restricts lengthscales to very small values" (mean 0.01) and Gamma(50, 1)
+    "overestimates" them (mean 50). So Section 5.6's priors mean: outputscale ~ Gamma(1, 5), an
+    exponential with mean 0.2, and lengthscale ~ Gamma(2, 0.5), mean 4 and mode 2.
+    """
+    if concentration <= 0 or rate <= 0:
+        raise ValueError(f"Gamma prior needs concentration > 0 and rate > 0, got "
+                         f"({concentration}, {rate})")
+    return (concentration * math.log(rate) - math.lgamma(concentration)
+            + (concentration - 1.0) * torch.log(x) - rate * x)
+
+
+def snr_penalty(outputscale: torch.Tensor, noise: torch.Tensor, max_ratio: float = 1000.0,
+                power: int = 30) -> torch.Tensor:
+    """Signal-to-noise penalty of Eq. (5.4.1), per output: (log(sigma_f / sigma_n) / log(max_ratio))^p.
+
+    Near 0 while sigma_f / sigma_n stays within [1/max_ratio, max_ratio], steep outside.
+    Takes the variances sigma_f^2 and sigma_n^2 (E,) and returns (E,).
+    """
+    log_ratio = 0.5 * (torch.log(outputscale) - torch.log(noise))   # log(sigma_f / sigma_n)
+    return (log_ratio / math.log(max_ratio)) ** power
+
+
+_snr_penalty = snr_penalty  # GP.fit's boolean argument of the same name shadows the function
+
+
+class IdentityMean(nn.Module):
+    """Prior mean of output e is input coordinate e: mu(x) = x[..., :E] (Section 4.2)."""
+
+    def __init__(self, n_outputs: int):
+        super().__init__()
+        self.n_outputs = n_outputs
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[-1] < self.n_outputs:
+            raise ValueError(f"IdentityMean({self.n_outputs}) needs inputs with at least "
+                             f"{self.n_outputs} dimensions, got D={x.shape[-1]}")
+        return x[..., : self.n_outputs]                                  # (..., N, E)
+
+
+def _mll_forward(x, r, lengthscale, outputscale, noise):
+    """Shared forward of Eq. (3.3.13). Returns the terms, Ky = K + sigma_n^2 I, L and alpha."""
+    N = r.shape[-1]
+    Ky = rbf(x, x, lengthscale, outputscale)                              # (E, N, N)
+    Ky.diagonal(dim1=-2, dim2=-1).add_(noise.unsqueeze(-1))
+    L = safe_cholesky(Ky, names=[f"GP output {e}" for e in range(r.shape[0])], hint=FIX_HINT,
+                      what="kernel matrix K + sigma_n^2 I")
+    alpha = torch.cholesky_solve(r.unsqueeze(-1), L).squeeze(-1)          # (E, N) = Ky^-1 (y - mu)
+    data_fit = -0.5 * (r * alpha).sum(-1)                                 # -1/2 (y-mu)^T Ky^-1 (y-mu)
+    complexity = -torch.log(L.diagonal(dim1=-2, dim2=-1)).sum(-1)         # -1/2 log |Ky|
+    constant = torch.full_like(data_fit, -0.5 * N * LOG_2PI)              # -n/2 log 2 pi
+    return data_fit, complexity, constant, Ky, L, alpha
+
+
+class _ExactMLL(torch.autograd.Function):
+    """Eq. (3.3.13) for E GPs with the analytic gradient.
+
+    With P = (alpha alpha^T - Ky^-1) o K (elementwise), dMLL/dK = 1/2 (alpha alpha^T - Ky^-1), so
+    with M = P / 2, m = M 1 and X1 = [X, 1]:
+    dMLL/dsigma_n^2 = 1/2 (alpha^T alpha - tr Ky^-1);  dMLL/dsigma_f^2 = 1^T m / sigma_f^2;
+    dMLL/dl_d = sum_ij M_ij (x_id - x_jd)^2 / l_d^3 = (2 sum_i m_i x_id^2 - 2 x_d^T M x_d) / l_d^3
+    (M is symmetric); dMLL/dx_id = -2 (x_id m_i - (M X)_id) / l_d^2; dMLL/d(y - mu) = -alpha.
+    Everything comes from M X1 = 1/2 [alpha o (K (alpha o X1)) - (Ky^-1 o K) X1]: the rank-one part
+    needs no N x N pass, and K = Ky - sigma_n^2 I is corrected on the diagonal. Only first
+    derivatives (no double backward).
+    """
+
+    @staticmethod
+    def forward(ctx, x, r, lengthscale, outputscale, noise):
+        # x (N, D), r (E, N), lengthscale (E, D), outputscale (E,), noise (E,)
+        data_fit, complexity, constant, Ky, L, alpha = _mll_forward(x, r, lengthscale,
+                                                                    outputscale, noise)
+        ctx.save_for_backward(x, lengthscale, outputscale, noise, Ky, L, alpha)
+        # Eq. (3.3.13)
+        return data_fit + complexity + constant                           # (E,)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, g):                                                 # g (E,)
+        x, lengthscale, outputscale, noise, Ky, L, alpha = ctx.saved_tensors
+        N, D = x.shape
+        X1 = torch.cat([x, x.new_ones(N, 1)], -1)                         # (N, D + 1)
+        W = torch.cholesky_inverse(L)                                     # (E, N, N) Ky^-1
+        W_diag = W.diagonal(dim1=-2, dim2=-1).clone()                     # (E, N)
+        grad_noise = 0.5 * g * (alpha.square().sum(-1) - W_diag.sum(-1))  # (E,)
+        aX = alpha.unsqueeze(-1) * X1                                     # (E, N, D + 1)
+        rank_one = alpha.unsqueeze(-1) * (Ky @ aX - noise[:, None, None] * aX)  # (aa^T o K) X1
+        inverse_part = W.mul_(Ky) @ X1 - (noise[:, None] * W_diag).unsqueeze(-1) * X1  # (Ky^-1 o K) X1
+        MX1 = 0.5 * g[:, None, None] * (rank_one - inverse_part)          # (E, N, D + 1)
+        MX, m = MX1[..., :D], MX1[..., D]                                 # (E, N, D), (E, N)
+        grad_outputscale = m.sum(-1) / outputscale                        # (E,)
+        S = 2.0 * (m @ x.square()) - 2.0 * (x * MX).sum(-2)               # (E, D)
+        grad_lengthscale = S / lengthscale.pow(3)
+        grad_x = None
+        if ctx.needs_input_grad[0]:
+            grad_x = (-2.0 * (m.unsqueeze(-1) * x - MX) / lengthscale.square().unsqueeze(-2)).sum(0)
+        grad_r = -g[:, None] * alpha                                      # (E, N)
+        return grad_x, grad_r, grad_lengthscale, grad_outputscale, grad_noise
+
+
+def _as_data(name: str, value, dtype, device, ndim: int) -> torch.Tensor:
+    t = torch.as_tensor(value)
+    if not (t.is_floating_point() or t.dtype in (torch.int32, torch.int64)):
+        raise ValueError(f"{name} must be a real tensor, got dtype {t.dtype}")
+    t = t.to(dtype=dtype, device=device)
+    if t.dim() != ndim:
+        raise ValueError(f"{name} must have {ndim} dimensions, got shape {tuple(t.shape)}")
+    if not bool(torch.isfinite(t).all()):
+        raise ValueError(f"{name} contains NaN or inf; clean the data before building the GP")
+    return t
+
+
+def _as_hyper(name: str, value, shape, dtype, device, lower: float = 0.0) -> torch.Tensor:
+    t = torch.as_tensor(value, dtype=dtype, device=device)
+    try:
+        t = t.expand(shape).clone()
+    except RuntimeError:
+        raise ValueError(f"{name} must broadcast to {tuple(shape)}, got shape {tuple(t.shape)}")
+    if not bool((t > lower).all()):
+        bound = "positive" if lower == 0 else f"above the noise lower bound {lower:g}"
+        raise ValueError(f"{name} must be {bound}, got {t.flatten().tolist()}")
+    return t
+
+
+class GP(nn.Module):
+    """E independent exact GPs with RBF-ARD kernels, sharing inputs ``train_x``.
+
+    Args:
+        train_x: (N, D) inputs. train_y: (N, E) targets ((N,) means E = 1).
+        lengthscale: (E, D), (D,) or a float (default 1). outputscale: (E,) or float (default 1).
+        noise: (E,) or float (default 0.1, or 2 x noise_bound if that is larger).
+        mean: None (zero mean) or a callable (..., N, D) -> (..., N, E), e.g. IdentityMean(E).
+        noise_bound: lower bound on sigma_n^2 (default 1e-4, Sections 5.4 and 5.6); 0 allowed.
+        dtype: float64 by default.
+    """
+
+    def __init__(self, train_x, train_y, lengthscale=None, outputscale=None, noise=None,
+                 mean: Callable[[torch.Tensor], torch.Tensor] | None = None,
+                 noise_bound: float = 1e-4, dtype: torch.dtype = torch.float64):
+        super().__init__()
+        if noise_bound < 0:
+            raise ValueError(f"noise_bound must be >= 0, got {noise_bound}")
+        self.noise_bound = float(noise_bound)
+        self.mean = mean
+        self._data_version = 0
+        self._cache = None
+        x, y = self._check_data(train_x, train_y, dtype, getattr(train_x, "device", None))
+        E, D = y.shape[-1], x.shape[-1]
+        self.register_buffer("train_x", x)
+        self.register_buffer("train_y", y)
+        self.raw_lengthscale = nn.Parameter(torch.zeros(E, D, dtype=dtype, device=x.device))
+        self.raw_outputscale = nn.Parameter(torch.zeros(E, dtype=dtype, device=x.device))
+        self.raw_noise = nn.Parameter(torch.zeros(E, dtype=dtype, device=x.device))
+        self.set_hyperparameters(
+            lengthscale=1.0 if lengthscale is None else lengthscale,
+            outputscale=1.0 if outputscale is None else outputscale,
+            noise=max(0.1, 2 * self.noise_bound) if noise is None else noise)
+
+    # ----- data and hyperparameters -------------------------------------------------------
+    def _check_data(self, train_x, train_y, dtype, device):
+        x = _as_data("train_x", train_x, dtype, device, ndim=2)
+        y = torch.as_tensor(train_y)
+        y = _as_data("train_y", y[:, None] if y.dim() == 1 else y, dtype, x.device, ndim=2)
+        if x.shape[0] != y.shape[0]:
+            raise ValueError(f"train_x has N={x.shape[0]} points but train_y has N={y.shape[0]}")
+        if x.shape[0] == 0:
+            raise ValueError("train_x is empty; a GP needs at least one training point")
+        return x, y
+
+    def set_data(self, train_x, train_y) -> None:
+        """Replace the evidence, keeping the hyperparameters (e.g. Section 5.9's transfer)."""
+        x, y = self._check_data(train_x, train_y, self.train_x.dtype, self.train_x.device)
+        if x.shape[-1] != self.train_x.shape[-1] or y.shape[-1] != self.train_y.shape[-1]:
+            raise ValueError(f"new data must keep D={self.train_x.shape[-1]} and "
+                             f"E={self.train_y.shape[-1]}, got D={x.shape[-1]}, E={y.shape[-1]}")
+        self.train_x, self.train_y = x, y
+        self._data_version += 1
+
+    @torch.no_grad()
+    def set_hyperparameters(self, lengthscale=None, outputscale=None, noise=None) -> None:
+        """Set any of lengthscale (E, D), outputscale (E,), noise (E,); floats broadcast."""
+        E, D = self.raw_lengthscale.shape
+        kw = dict(dtype=self.raw_noise.dtype, device=self.raw_noise.device)
+        if lengthscale is not None:
+            self.raw_lengthscale.copy_(inverse_softplus(_as_hyper("lengthscale", lengthscale, (E, D), **kw)))
+        if outputscale is not None:
+            self.raw_outputscale.copy_(inverse_softplus(_as_hyper("outputscale", outputscale, (E,), **kw)))
+        if noise is not None:
+            t = _as_hyper("noise", noise, (E,), lower=self.noise_bound, **kw)
+            self.raw_noise.copy_(inverse_softplus(t - self.noise_bound))
+
+    @property
+    def lengthscale(self) -> torch.Tensor:
+        """(E, D) lengthscales l."""
+        return nn.functional.softplus(self.raw_lengthscale)
+
+    @property
+    def outputscale(self) -> torch.Tensor:
+        """(E,) signal variances sigma_f^2."""
+        return nn.functional.softplus(self.raw_outputscale)
+
+    @property
+    def noise(self) -> torch.Tensor:
+        """(E,) noise variances sigma_n^2 >= noise_bound."""
+        return self.noise_bound + nn.functional.softplus(self.raw_noise)
+
+    @property
+    def n_outputs(self) -> int:
+        return self.train_y.shape[-1]
+
+    def prior_mean(self, x: torch.Tensor) -> torch.Tensor:
+        """mu(x): (M, D) -> (M, E); zero without a mean function."""
+        if self.mean is None:
+            return x.new_zeros(x.shape[0], self.n_outputs)
+        mu = self.mean(x)
+        if mu.shape != (x.shape[0], self.n_outputs):
+            raise ValueError(f"mean function returned shape {tuple(mu.shape)}, expected "
+                             f"{(x.shape[0], self.n_outputs)}")
+        return mu
+
+    def _residuals(self) -> torch.Tensor:
+        return (self.train_y - self.prior_mean(self.train_x)).mT          # (E, N) y - mu
+
+    # ----- marginal likelihood --------------------------------------------------------------
+    def log_marginal_likelihood(self) -> torch.Tensor:
+        """Eq. (3.3.13) for each output, summed over the N points (not divided by N): (E,)."""
+        return _ExactMLL.apply(self.train_x, self._residuals(), self.lengthscale,
+                               self.outputscale, self.noise)
+
+    def mll_per_point(self) -> torch.Tensor:
+        """Eq. (3.3.13) divided by N, GPyTorch's convention (Table 5.3): (E,)."""
+        return self.log_marginal_likelihood() / self.train_x.shape[0]
+
+    def mll_terms(self) -> dict[str, torch.Tensor]:
+        """The three terms of Eq. (3.3.13), each (E,): data_fit, complexity, constant."""
+        data_fit, complexity, constant, *_ = _mll_forward(
+            self.train_x, self._residuals(), self.lengthscale, self.outputscale, self.noise)
+        return {"data_fit": data_fit, "complexity": complexity, "constant": constant}
+
+    # ----- posterior -------------------------------------------------------------------------
+    def _needs_graph(self) -> bool:
+        return torch.is_grad_enabled() and (
+            any(p.requires_grad for p in self.parameters())
+            or self.train_x.requires_grad or self.train_y.requires_grad)
+
+    def _cache_key(self):
+        return (self._data_version, self.train_x.data_ptr(), self.train_y.data_ptr(),
+                tuple((p.data_ptr(), p._version) for p in self.parameters()))
+
+    def _factor(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cholesky factor L (E, N, N) of K + sigma_n^2 I and alpha = Ky^-1 (y - mu) (E, N)."""
+        if self._needs_graph():
+            return _mll_forward(self.train_x, self._residuals(), self.lengthscale,
+                                self.outputscale, self.noise)[4:]
+        key = self._cache_key()
+        if self._cache is None or self._cache[0] != key:
+            with torch.no_grad():
+                L, alpha = _mll_forward(self.train_x, self._residuals(), self.lengthscale,
+                                        self.outputscale, self.noise)[4:]
+            self._cache = (key, L, alpha)
+        return self._cache[1], self._cache[2]
+
+    def predict(self, test_x, full_cov: bool = False, noise: bool = False):
+        """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function.
+
+        Returns:
+            mean (M, E) and variance (M, E); with ``full_cov=True`` mean (M, E) and
+            covariance (E, M, M). ``noise=True`` adds sigma_n^2 (the predictive of y).
+            The diagonal case never forms an M x M matrix.
+        """
+        x_star = _as_data("test_x", test_x, self.train_x.dtype, self.train_x.device, ndim=2)
+        if x_star.shape[-1] != self.train_x.shape[-1]:
+            raise ValueError(f"test_x has D={x_star.shape[-1]} but the GP was trained on "
+                             f"D={self.train_x.shape[-1]} input dimensions")
+        L, alpha = self._factor()
+        lengthscale, outputscale = self.lengthscale, self.outputscale
+        Ks = rbf(self.train_x, x_star, lengthscale, outputscale)           # (E, N, M) K_*
+        # Eq. (3.3.11): mean = mu_* + K_*^T Ky^-1 (y - mu)
+        mean = self.prior_mean(x_star) + (Ks.mT @ alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
+        V = torch.linalg.solve_triangular(L, Ks, upper=False)             # (E, N, M) L^-1 K_*
+        if full_cov:
+            # Eq. (3.3.11): cov = K_** - K_*^T Ky^-1 K_* = K_** - V^T V
+            cov = rbf(x_star, x_star, lengthscale, outputscale) - V.mT @ V  # (E, M, M)
+            if noise:
+                cov = cov + torch.diag_embed(self.noise[:, None].expand(-1, x_star.shape[0]))
+            return mean, cov
+        # Eq. (3.3.11), diagonal only: var = sigma_f^2 - sum_n V_nm^2
+        var = (outputscale[:, None] - V.square().sum(-2)).clamp_min(0.0)  # (E, M)
+        if noise:
+            var = var + self.noise[:, None]
+        return mean, var.mT                                               # (M, E), (M, E)
+
+    def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
+                         noise: bool = False) -> torch.Tensor:
+        """Joint samples of f (or y with ``noise=True``) at test_x (M, D): (S, M, E)."""
+        mean, cov = self.predict(test_x, full_cov=True, noise=noise)      # (M, E), (E, M, M)
+        return sample_mvn(mean.mT, cov, n_samples, generator=generator).mT  # (S, M, E)
+
+    # ----- hyperparameter optimisation --------------------------------------------------------
+    def fit(self, iterations: int, lr: float = 0.1, outputscale_prior: tuple | None = None,
+            lengthscale_prior: tuple | None = None, snr_penalty: bool = False,
+            progress: bool = True) -> dict[str, np.ndarray]:
+        """Maximise the MLL with Adam, Eqs. (3.3.14)/(3.3.16).
+
+        loss = -(sum_e MLL_e + log p(theta)) / N + sum_e penalty_e, i.e. GPyTorch's per-point
+        ExactMarginalLogLikelihood (priors included, divided by N) that the thesis optimised,
+        plus the signal-to-noise penalty of Eq. (5.4.1) when ``snr_penalty``.
+
+        Args:
+            iterations: Adam steps. lr: learning rate (thesis: 0.1, Section 5.6).
+            outputscale_prior / lengthscale_prior: (concentration, rate) of a Gamma prior on
+                sigma_f^2 / on every lengthscale (see ``gamma_log_prob``), or None.
+            snr_penalty: add Eq. (5.4.1). progress: show a tqdm bar.
+        Returns:
+            history with, per iteration (before its step): ``mll`` (T, E), ``loss`` (T,),
+            ``lengthscale`` (T, E, D), ``outputscale`` (T, E), ``noise`` (T, E) (numpy arrays),
+            and the final values as the last row.
+        """
+        if iterations < 1 or lr <= 0:
+            raise ValueError(f"need iterations >= 1 and lr > 0, got {iterations}, {lr}")
+        N = self.train_x.shape[0]
+        optimizer = torch.optim.Adam(self.parameters(), lr=lr)
+        rows = {k: [] for k in ("mll", "loss", "lengthscale", "outputscale", "noise")}
+        bar = tqdm(range(iterations + 1), desc="GP fit", disable=not progress, leave=False)
+        for it in bar:
+            mll = self.log_marginal_likelihood()                          # (E,)
+            log_prior = mll.new_zeros(())
+            if outputscale_prior is not None:
+                log_prior = log_prior + gamma_log_prob(self.outputscale, *outputscale_prior).sum()
+            if lengthscale_prior is not None:
+                log_prior = log_prior + gamma_log_prob(self.lengthscale, *lengthscale_prior).sum()
+            loss = -(mll.sum() + log_prior) / N
+            if snr_penalty:
+                loss = loss + _snr_penalty(self.outputscale, self.noise).sum()
+            for key, value in (("mll", mll), ("loss", loss), ("lengthscale", self.lengthscale),
+                               ("outputscale", self.outputscale), ("noise", self.noise)):
+                rows[key].append(value.detach().cpu().numpy().copy())
+            if it == iterations:
+                break                                   # last row: the final hyperparameters
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            bar.set_postfix(mll_per_point=f"{mll.sum().item() / N:.3f}")
+        return {k: np.stack(v) for k, v in rows.items()}

@@ -1,0 +1,61 @@
+"""The RBF kernel with automatic relevance determination (ARD).
+
+Thesis: Section 3.3.4, Eq. (3.3.12); Eq. (3.3.4) is the special case lengthscale = outputscale = 1.
+Backend: torch, any float dtype (the GP uses float64).
+"""
+from __future__ import annotations
+
+import torch
+
+
+def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
+        outputscale: torch.Tensor) -> torch.Tensor:
+    """RBF-ARD kernel matrix, Eq. (3.3.12).
+
+    k(x_i, x_j) = sigma_f^2 exp(-1/2 (x_i - x_j)^T Lambda^-2 (x_i - x_j)),  Lambda = diag(l).
+
+    Args:
+        x1: (..., N, D) inputs.
+        x2: (..., M, D) inputs (pass the same tensor as ``x1`` for K(X) = K(X, X)).
+        lengthscale: (..., D) positive lengthscales l_i (a float or (D,) broadcasts).
+        outputscale: (...) positive signal variance sigma_f^2 (a float broadcasts).
+    Returns:
+        K: (..., N, M).
+    """
+    x1 = torch.as_tensor(x1)
+    x2 = x1 if x2 is x1 else torch.as_tensor(x2, dtype=x1.dtype, device=x1.device)
+    lengthscale = torch.as_tensor(lengthscale, dtype=x1.dtype, device=x1.device)
+    outputscale = torch.as_tensor(outputscale, dtype=x1.dtype, device=x1.device)
+    if x1.dim() < 2 or x2.dim() < 2:
+        raise ValueError(f"x1 and x2 must be (..., N, D) and (..., M, D); got shapes "
+                         f"{tuple(x1.shape)} and {tuple(x2.shape)} (use x[:, None] for 1-D inputs)")
+    if x1.shape[-1] != x2.shape[-1]:
+        raise ValueError(f"x1 has D={x1.shape[-1]} input dimensions but x2 has D={x2.shape[-1]}")
+    if lengthscale.dim() == 0:
+        lengthscale = lengthscale.expand(x1.shape[-1])
+    if lengthscale.shape[-1] != x1.shape[-1]:
+        raise ValueError(f"lengthscale must be (..., D) with D={x1.shape[-1]}, got shape "
+                         f"{tuple(lengthscale.shape)}")
+    if not bool((lengthscale > 0).all()):
+        raise ValueError("lengthscale must be positive (got a value <= 0 or NaN)")
+    if not bool((outputscale > 0).all()):
+        raise ValueError("outputscale (sigma_f^2) must be positive (got a value <= 0 or NaN)")
+    # Eq. (3.3.12) as one matmul and one exp: with z = x / l,
+    # log k_ij = log sigma_f^2 - |z_i|^2 / 2 - |z_j|^2 / 2 + z_i . z_j
+    #          = [z_i, log sigma_f^2 - |z_i|^2 / 2, 1] . [z_j, 1, -|z_j|^2 / 2]
+    same = x2 is x1
+    z1 = x1 / lengthscale.unsqueeze(-2)                                   # (..., N, D)
+    z2 = z1 if same else x2 / lengthscale.unsqueeze(-2)                   # (..., M, D)
+    h1 = -0.5 * z1.square().sum(-1, keepdim=True)                         # (..., N, 1)
+    h2 = h1 if same else -0.5 * z2.square().sum(-1, keepdim=True)         # (..., M, 1)
+    log_sf2 = torch.log(outputscale)[..., None, None].expand(h1.shape)
+    a1 = torch.cat([z1, h1 + log_sf2, torch.ones_like(h1)], -1)           # (..., N, D + 2)
+    a2 = torch.cat([z2, torch.ones_like(h2), h2], -1)                     # (..., M, D + 2)
+    K = torch.matmul(a1, a2.mT).exp_()                                    # (..., N, M)
+    if same:                                     # k(x, x) = sigma_f^2 exactly, not up to rounding
+        diag = outputscale[..., None].expand(K.shape[:-1])
+        if K.requires_grad:
+            K = torch.diagonal_scatter(K, diag, dim1=-2, dim2=-1)
+        else:
+            K.diagonal(dim1=-2, dim2=-1).copy_(diag)
+    return K
