@@ -1,0 +1,11 @@
+"""lgp_minimal: the reference library of the lgp textbook companion.
+
+Gaussian processes (kernels, gp, linalg), budgets, exercises and the book build. Modules map to
+thesis sections (Bosch, 2019); see the README's chapter map. Importing has no side effects.
+"""
+from .budget import Budget, get_budget
+from .gp import GP, IdentityMean
+from .kernels import rbf
+
+__all__ = ["Budget", "get_budget", "GP", "IdentityMean", "rbf"]
+__version__ = "0.1.0"

@@ -1,0 +1,177 @@
+"""Building the book: execute each chapter in a fresh kernel, write executed copies and HTML pages.
+
+``python -m lgp_minimal book [--budget NAME] [--only CHAPTER]`` runs every notebook of book/ with
+``LGP_BUDGET`` set, shows progress per cell, prints per-chapter wall times, and writes
+
+    build/notebooks/<chapter>.ipynb   executed copies
+    build/html/<chapter>.html         one page per chapter
+    build/html/index.html             the chapter list and the results summary
+    build/results/<chapter>.json      the numbers each chapter recorded (lgp_minimal.results)
+
+A failing cell is reported with its chapter, cell number and error; the other chapters still run
+and the command exits non-zero.
+"""
+from __future__ import annotations
+
+import html
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import nbformat
+from tqdm import tqdm
+
+from .budget import BUDGET_ENV_VAR, get_budget
+from .results import RESULTS_ENV_VAR, load_results
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class ChapterRun:
+    name: str
+    title: str
+    seconds: float
+    error: str | None = None
+
+
+def chapter_title(nb: nbformat.NotebookNode, fallback: str) -> str:
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for line in cell.source.splitlines():
+                if line.startswith("#"):
+                    return line.lstrip("#").strip()
+    return fallback
+
+
+def select_chapters(book_dir: Path, only: list[str] | None) -> list[Path]:
+    """Notebooks of ``book_dir`` in order; ``only`` keeps those whose name contains a given string."""
+    chapters = sorted(p for p in Path(book_dir).glob("*.ipynb"))
+    if not chapters:
+        raise SystemExit(f"no chapter notebooks in {book_dir}")
+    if not only:
+        return chapters
+    chosen = [p for p in chapters if any(o == p.stem or o in p.stem for o in only)]
+    if not chosen:
+        raise SystemExit(f"no chapter matches {only}; chapters are: "
+                         + ", ".join(p.stem for p in chapters))
+    return chosen
+
+
+def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Path,
+                    timeout: int) -> tuple[nbformat.NotebookNode, ChapterRun]:
+    """Execute one notebook in a fresh kernel; returns the executed notebook and its run record."""
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    nb = nbformat.read(path, as_version=4)
+    title = chapter_title(nb, path.stem)
+    n_code = sum(c.cell_type == "code" for c in nb.cells)
+    bar = tqdm(total=n_code, desc=path.stem, unit="cell", leave=False)
+    current = {"index": None}
+
+    def on_start(cell, cell_index, **_):
+        current["index"] = cell_index
+
+    def on_done(cell, cell_index, **_):
+        bar.update(1)
+
+    env = dict(os.environ)
+    env[BUDGET_ENV_VAR] = budget_name
+    env[RESULTS_ENV_VAR] = str(results_dir)
+    env.pop("MPLBACKEND", None)                     # inline figures in the pages
+    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                            resources={"metadata": {"path": str(path.parent)}},
+                            on_cell_start=on_start, on_cell_executed=on_done)
+    t0 = time.perf_counter()
+    error = None
+    try:
+        client.execute(env=env)
+    except CellExecutionError as exc:
+        i = current["index"]
+        first = nb.cells[i].source.strip().splitlines()[0][:70] if i is not None else ""
+        error = (f"cell {i} ({first!r}): {getattr(exc, 'ename', '')}: "
+                 f"{getattr(exc, 'evalue', str(exc).splitlines()[-1])}")
+    except Exception as exc:                        # kernel death, timeout
+        error = f"cell {current['index']}: {type(exc).__name__}: {exc}"
+    finally:
+        bar.close()
+    if error is None:                               # errors that do not stop a cell (display hooks)
+        for i, cell in enumerate(nb.cells):
+            bad = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
+            if bad:
+                first = cell.source.strip().splitlines()[0][:70]
+                error = f"cell {i} ({first!r}): {bad[0].get('ename')}: {bad[0].get('evalue', '').strip()[:200]}"
+                break
+    out_dir.mkdir(parents=True, exist_ok=True)
+    nbformat.write(nb, out_dir / path.name)
+    return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error)
+
+
+def write_html(nb: nbformat.NotebookNode, target: Path) -> None:
+    from nbconvert import HTMLExporter
+    body, _ = HTMLExporter(template_name="lab").from_notebook_node(nb)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(body)
+
+
+def _fmt(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def write_index(runs: list[ChapterRun], results: list[dict], budget_name: str, target: Path) -> None:
+    """index.html: chapters with wall times and status, then the results beside the thesis."""
+    rows = "".join(
+        f"<tr><td><a href='{r.name}.html'>{html.escape(r.title)}</a></td><td>{r.name}</td>"
+        f"<td>{r.seconds:.0f} s</td><td>{'ok' if r.error is None else 'FAILED: ' + html.escape(r.error)}"
+        f"</td></tr>" for r in runs)
+    res_rows = "".join(
+        f"<tr><td>{html.escape(rec['chapter'])}</td><td>{html.escape(row['quantity'])}</td>"
+        f"<td>{_fmt(row['value'])}</td><td>{_fmt(row['thesis'])}</td><td>{html.escape(rec['budget'])}</td>"
+        f"<td>{rec['seed']}</td><td>{rec['wall_time_s']:.0f} s</td><td>{html.escape(row['note'])}</td></tr>"
+        for rec in results for row in rec["rows"])
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(f"""<!doctype html><html><head><meta charset="utf-8">
+<title>lgp: the book ({budget_name} budget)</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}</style>
+</head><body>
+<h1>Learning GP dynamics models from visual observations: the companion</h1>
+<p>Executed at the <b>{budget_name}</b> budget on {time.strftime('%Y-%m-%d %H:%M')}.</p>
+<h2>Chapters</h2><table><tr><th>chapter</th><th>notebook</th><th>wall time</th><th>status</th></tr>
+{rows}</table>
+<h2>Results beside the thesis</h2>
+<table><tr><th>chapter</th><th>quantity</th><th>ours</th><th>thesis</th><th>budget</th><th>seed</th>
+<th>chapter time</th><th>note</th></tr>{res_rows}</table>
+</body></html>
+""")
+
+
+def build_book(budget_name: str | None = None, only: list[str] | None = None,
+               book_dir: Path | None = None, build_dir: Path | None = None,
+               timeout: int = 3600) -> int:
+    """Execute the chapters and write the pages; returns the process exit code."""
+    budget = get_budget(budget_name)
+    book_dir = Path(book_dir) if book_dir else REPO_ROOT / "book"
+    build_dir = Path(build_dir) if build_dir else REPO_ROOT / "build"
+    chapters = select_chapters(book_dir, only)
+    results_dir = build_dir / "results"
+    runs = []
+    print(f"Building {len(chapters)} chapter(s) at the {budget.name!r} budget into {build_dir}")
+    for path in tqdm(chapters, desc="book", unit="chapter"):
+        nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout)
+        write_html(nb, build_dir / "html" / f"{path.stem}.html")
+        runs.append(run)
+        status = "ok" if run.error is None else f"FAILED in {run.error}"
+        tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
+    write_index(runs, load_results(results_dir), budget.name, build_dir / "html" / "index.html")
+    print(f"Pages: {build_dir / 'html' / 'index.html'}")
+    failed = [r for r in runs if r.error is not None]
+    for r in failed:
+        print(f"FAILED: chapter {r.name}, {r.error}")
+    return 1 if failed else 0

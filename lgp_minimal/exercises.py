@@ -1,0 +1,213 @@
+"""Exercises: check helpers for the exercise notebooks, and the generator of exercises/ from solutions/.
+
+A solution notebook marks what the student writes with ``### BEGIN SOLUTION`` / ``### END SOLUTION``
+lines. :func:`make_exercise` replaces each region by its ``# Hint:`` lines (kept from inside the
+region), ``# YOUR CODE HERE`` and ``raise NotImplementedError``, and clears all outputs. Check cells
+(tagged ``check`` in their metadata) call the ``check_*`` helpers below, which compare the student's
+function with the library on random cases and say exactly what differs.
+
+Exercise sets: Gaussian processes (Section 3.3): ``check_rbf``, ``check_posterior``, ``check_mll``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import nbformat
+import torch
+
+from .gp import GP
+from .kernels import rbf
+
+BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+DT = torch.float64
+
+
+# ----- the generator -----------------------------------------------------------------------------
+def strip_solutions(source: str, markdown: bool = False) -> str:
+    """Replace every BEGIN/END SOLUTION region of a cell's source (keeping ``# Hint:`` lines)."""
+    out, region, indent = [], None, ""
+    for line in source.splitlines():
+        stripped = line.strip()
+        if stripped.startswith(BEGIN):
+            if region is not None:
+                raise ValueError(f"nested {BEGIN!r} in cell:\n{source}")
+            region, indent = [], line[: len(line) - len(line.lstrip())]
+        elif stripped.startswith(END):
+            if region is None:
+                raise ValueError(f"{END!r} without {BEGIN!r} in cell:\n{source}")
+            if markdown:
+                out.append("*Your answer here.*")
+            else:
+                out.extend(region)
+                out.append(f"{indent}# YOUR CODE HERE")
+                out.append(f'{indent}raise NotImplementedError("complete this exercise")')
+            region = None
+        elif region is not None:
+            if stripped.startswith("# Hint:"):
+                region.append(line)
+        else:
+            out.append(line)
+    if region is not None:
+        raise ValueError(f"{BEGIN!r} without {END!r} in cell:\n{source}")
+    return "\n".join(out)
+
+
+def make_exercise(solution: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """The student version of a solution notebook: regions replaced, outputs cleared."""
+    nb = nbformat.from_dict(solution)
+    for cell in nb.cells:
+        if cell.cell_type in ("code", "markdown"):
+            cell.source = strip_solutions(cell.source, markdown=cell.cell_type == "markdown")
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
+        cell.pop("id", None)
+    nb.metadata.pop("widgets", None)
+    return nb
+
+
+def generate_exercises(solutions_dir: Path, exercises_dir: Path, check: bool = False) -> list[Path]:
+    """Write exercises/ from solutions/; with ``check``, write nothing and return the stale files.
+
+    Returns the files written (or, with ``check``, those missing, different or orphaned).
+    """
+    solutions_dir, exercises_dir = Path(solutions_dir), Path(exercises_dir)
+    if not solutions_dir.is_dir():
+        raise ValueError(f"solutions_dir {solutions_dir} is not a folder")
+    changed = []
+    wanted = set()
+    for src in sorted(solutions_dir.glob("*.ipynb")):
+        target = exercises_dir / src.name
+        wanted.add(target.name)
+        text = nbformat.writes(make_exercise(nbformat.read(src, as_version=4))) + "\n"
+        if not target.exists() or target.read_text() != text:
+            changed.append(target)
+            if not check:
+                exercises_dir.mkdir(parents=True, exist_ok=True)
+                target.write_text(text)
+    if exercises_dir.is_dir():
+        changed += [p for p in sorted(exercises_dir.glob("*.ipynb")) if p.name not in wanted]
+    return changed
+
+
+# ----- comparison helpers -------------------------------------------------------------------------
+def _tensor(name: str, value) -> torch.Tensor:
+    if not isinstance(value, torch.Tensor):
+        raise AssertionError(f"{name} should be a torch.Tensor, got {type(value).__name__}")
+    return value.to(DT)
+
+
+def _compare(what: str, got, expected: torch.Tensor, case: str, rtol=1e-6, atol=1e-8,
+             diagnoses: dict[str, torch.Tensor] | None = None) -> float:
+    """Raise an AssertionError that says what differs; return the max abs error otherwise."""
+    got = _tensor(what, got)
+    if got.shape != expected.shape:
+        raise AssertionError(f"{what} has shape {tuple(got.shape)}, expected {tuple(expected.shape)} "
+                             f"for {case}")
+    if not bool(torch.isfinite(got).all()):
+        raise AssertionError(f"{what} contains NaN or inf for {case}")
+    err = (got - expected).abs()
+    bad = err > atol + rtol * expected.abs()
+    if bool(bad.any()):
+        idx = tuple(int(i) for i in torch.nonzero(bad)[0])
+        where = f" at index {idx}" if idx else ""
+        msg = (f"{what} differs from the library for {case}{where}: got {got[idx].item():.6g}, "
+               f"expected {expected[idx].item():.6g} (max abs error {err.max().item():.3g})")
+        for explanation, variant in (diagnoses or {}).items():
+            if variant.shape == got.shape and torch.allclose(got, variant, rtol=rtol, atol=atol):
+                msg += f". It matches what you get if {explanation}"
+                break
+        raise AssertionError(msg)
+    return err.max().item()
+
+
+def _cases(seed: int, n_cases: int):
+    g = torch.Generator().manual_seed(seed)
+    for k in range(n_cases):
+        N, M, D = (int(v) for v in torch.randint(1, 9, (3,), generator=g))
+        yield k, g, N, M, D, dict(
+            x1=torch.randn(N, D, generator=g, dtype=DT) * 2,
+            x2=torch.randn(M, D, generator=g, dtype=DT) * 2,
+            lengthscale=torch.rand(D, generator=g, dtype=DT) * 2 + 0.3,
+            outputscale=torch.rand((), generator=g, dtype=DT) * 2 + 0.2,
+            noise=torch.rand((), generator=g, dtype=DT) * 0.3 + 0.01,
+            y=torch.randn(N, generator=g, dtype=DT))
+
+
+def _describe(N, M, D):
+    return f"a case with N={N} training points, M={M} test points, D={D}"
+
+
+# ----- the Gaussian-process exercises ---------------------------------------------------------------
+def check_rbf(student_rbf: Callable, n_cases: int = 20, seed: int = 0) -> None:
+    """Check ``student_rbf(x1 (N, D), x2 (M, D), lengthscale (D,), outputscale ()) -> (N, M)``."""
+    worst = 0.0
+    for _, _, N, M, D, c in _cases(seed, n_cases):
+        args = (c["x1"], c["x2"], c["lengthscale"], c["outputscale"])
+        expected = rbf(*args)
+        d2 = ((c["x1"][:, None, :] - c["x2"][None, :, :]) ** 2)           # (N, M, D)
+        l, s = c["lengthscale"], c["outputscale"]
+        diagnoses = {
+            "the lengthscale is not squared (Lambda^-1 instead of Lambda^-2)": s * torch.exp(-0.5 * (d2 / l).sum(-1)),
+            "the factor 1/2 in the exponent is missing": s * torch.exp(-(d2 / l**2).sum(-1)),
+            "the outputscale is squared (it already is sigma_f^2)": s**2 * torch.exp(-0.5 * (d2 / l**2).sum(-1)),
+            "the outputscale is left out": torch.exp(-0.5 * (d2 / l**2).sum(-1)),
+        }
+        worst = max(worst, _compare("rbf(x1, x2, lengthscale, outputscale)", student_rbf(*args),
+                                    expected, _describe(N, M, D), rtol=1e-8, atol=1e-12,
+                                    diagnoses=diagnoses))
+    print(f"check_rbf: correct on {n_cases} random cases (max abs error {worst:.1e})")
+
+
+def _library_gp(c) -> GP:
+    return GP(c["x1"], c["y"], lengthscale=c["lengthscale"], outputscale=c["outputscale"],
+              noise=c["noise"], noise_bound=0.0)
+
+
+def check_posterior(student_posterior: Callable, n_cases: int = 20, seed: int = 1) -> None:
+    """Check ``student_posterior(train_x, train_y, test_x, lengthscale, outputscale, noise)``.
+
+    Expected: mean (M,) and variance (M,) of the latent f at test_x, Eq. (3.3.11) with zero mean.
+    """
+    worst = 0.0
+    for _, _, N, M, D, c in _cases(seed, n_cases):
+        result = student_posterior(c["x1"], c["y"], c["x2"], c["lengthscale"], c["outputscale"],
+                                   c["noise"])
+        if not (isinstance(result, tuple) and len(result) == 2):
+            raise AssertionError("posterior(...) should return a tuple (mean, variance)")
+        with torch.no_grad():
+            mean, var = _library_gp(c).predict(c["x2"])
+            _, var_y = _library_gp(c).predict(c["x2"], noise=True)
+        case = _describe(N, M, D)
+        worst = max(worst, _compare("the posterior mean", result[0], mean[:, 0], case))
+        worst = max(worst, _compare("the posterior variance", result[1], var[:, 0], case,
+                                    diagnoses={"the noise sigma_n^2 is added (that is the variance of "
+                                               "y_*, not of f_*)": var_y[:, 0]}))
+    print(f"check_posterior: mean and variance correct on {n_cases} random cases "
+          f"(max abs error {worst:.1e})")
+
+
+def check_mll(student_mll: Callable, n_cases: int = 20, seed: int = 2) -> None:
+    """Check ``student_mll(train_x, train_y, lengthscale, outputscale, noise) -> ()``, Eq. (3.3.13)."""
+    worst = 0.0
+    for _, _, N, M, D, c in _cases(seed, n_cases):
+        got = student_mll(c["x1"], c["y"], c["lengthscale"], c["outputscale"], c["noise"])
+        if isinstance(got, torch.Tensor) and got.numel() == 1:
+            got = got.reshape(())
+        with torch.no_grad():
+            terms = {k: v[0] for k, v in _library_gp(c).mll_terms().items()}
+        expected = terms["data_fit"] + terms["complexity"] + terms["constant"]
+        diagnoses = {
+            "the constant -n/2 log(2 pi) is left out": terms["data_fit"] + terms["complexity"],
+            "the log-determinant is not halved": terms["data_fit"] + 2 * terms["complexity"] + terms["constant"],
+            "the data-fit term is not halved": 2 * terms["data_fit"] + terms["complexity"] + terms["constant"],
+            "it is divided by N (that is the per-point MLL)": expected / N,
+            "the sign is flipped (that is the negative MLL)": -expected,
+        }
+        worst = max(worst, _compare("the marginal log-likelihood", got, expected, _describe(N, M, D),
+                                    rtol=1e-8, atol=1e-10, diagnoses=diagnoses))
+    print(f"check_mll: correct on {n_cases} random cases (max abs error {worst:.1e})")
+
+
+__all__ = ["check_rbf", "check_posterior", "check_mll", "make_exercise", "generate_exercises",
+           "strip_solutions"]
