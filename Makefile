@@ -1,0 +1,37 @@
+# The two commands of the README: `make book` (the main job) and `make test`.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV ?= .venv
+BIN := $(VENV)/bin
+BUDGET ?= cpu
+
+.PHONY: book test exercises bench jupyter clean
+
+$(BIN)/.installed: requirements.txt pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -r requirements.txt
+	touch $@
+
+## make book [BUDGET=ci|cpu|full]: execute every chapter and build build/html/index.html
+book: $(BIN)/.installed
+	$(BIN)/python -m lgp_minimal book --budget $(BUDGET)
+
+## make test: the whole suite (library units, notebooks through nbval at the ci budget, exercises)
+test: $(BIN)/.installed
+	MPLBACKEND=Agg LGP_BUDGET=ci $(BIN)/python -m pytest tests book solutions \
+		--nbval-lax --nbval-current-env -p no:cacheprovider
+
+## make exercises: regenerate exercises/ from solutions/
+exercises: $(BIN)/.installed
+	$(BIN)/python -m lgp_minimal exercises
+
+## make bench: the MLL benchmark beside GPyTorch (installs gpytorch into the venv)
+bench: $(BIN)/.installed
+	$(BIN)/python -m pip install -r requirements-bench.txt
+	$(BIN)/python benchmarks/mll_step.py
+
+## make jupyter: open the chapters in JupyterLab
+jupyter: $(BIN)/.installed
+	$(BIN)/jupyter lab book
+
+clean:
+	rm -rf build results

@@ -1,0 +1,125 @@
+"""The exercise mechanism: the generator, and the checkers against right and wrong answers."""
+import math
+
+import nbformat
+import pytest
+import torch
+
+from lgp_minimal.exercises import (check_mll, check_posterior, check_rbf, generate_exercises,
+                                   make_exercise, strip_solutions)
+from lgp_minimal.kernels import rbf
+
+
+def test_strip_solutions_keeps_hints_and_indentation():
+    src = ("def f(x):\n    ### BEGIN SOLUTION\n    # Hint: square it.\n    y = x * x\n"
+           "    return y\n    ### END SOLUTION\n\nprint('after')")
+    out = strip_solutions(src)
+    assert "y = x * x" not in out and "# Hint: square it." in out
+    assert '    raise NotImplementedError("complete this exercise")' in out
+    assert out.endswith("print('after')")
+    assert strip_solutions("a\n### BEGIN SOLUTION\nsecret\n### END SOLUTION", markdown=True) == \
+        "a\n*Your answer here.*"
+
+
+@pytest.mark.parametrize("src", ["### BEGIN SOLUTION\nx", "x\n### END SOLUTION",
+                                 "### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION"])
+def test_unbalanced_markers_raise(src):
+    with pytest.raises(ValueError, match="SOLUTION"):
+        strip_solutions(src)
+
+
+def _solution_nb():
+    nb = nbformat.v4.new_notebook()
+    cell = nbformat.v4.new_code_cell("### BEGIN SOLUTION\nx = 1\n### END SOLUTION")
+    cell.outputs = [nbformat.v4.new_output("stream", text="hi")]
+    cell.execution_count = 3
+    nb.cells = [cell]
+    return nb
+
+
+def test_make_exercise_clears_outputs():
+    ex = make_exercise(_solution_nb())
+    assert ex.cells[0].outputs == [] and ex.cells[0].execution_count is None
+    assert "x = 1" not in ex.cells[0].source
+
+
+def test_generate_and_check_staleness(tmp_path):
+    sol, exe = tmp_path / "solutions", tmp_path / "exercises"
+    sol.mkdir()
+    nbformat.write(_solution_nb(), sol / "a.ipynb")
+    assert generate_exercises(sol, exe, check=True) == [exe / "a.ipynb"]     # missing
+    assert not exe.exists()                                                 # check writes nothing
+    generate_exercises(sol, exe)
+    assert generate_exercises(sol, exe, check=True) == []
+    (exe / "a.ipynb").write_text((exe / "a.ipynb").read_text().replace("YOUR CODE", "MY CODE"))
+    assert generate_exercises(sol, exe, check=True) == [exe / "a.ipynb"]     # edited by hand
+    generate_exercises(sol, exe)
+    (exe / "orphan.ipynb").write_text("{}")
+    assert generate_exercises(sol, exe, check=True) == [exe / "orphan.ipynb"]
+
+
+# ----- checkers --------------------------------------------------------------------------------
+def good_rbf(x1, x2, lengthscale, outputscale):
+    return rbf(x1, x2, lengthscale, outputscale)
+
+
+def good_posterior(x, y, xs, l, s, n):
+    K = good_rbf(x, x, l, s) + n * torch.eye(len(x), dtype=x.dtype)
+    L = torch.linalg.cholesky(K)
+    Ks = good_rbf(x, xs, l, s)
+    V = torch.linalg.solve_triangular(L, Ks, upper=False)
+    return Ks.T @ torch.cholesky_solve(y[:, None], L)[:, 0], s - (V**2).sum(0)
+
+
+def good_mll(x, y, l, s, n):
+    K = good_rbf(x, x, l, s) + n * torch.eye(len(x), dtype=x.dtype)
+    return torch.distributions.MultivariateNormal(torch.zeros_like(y), K).log_prob(y)
+
+
+def test_checkers_accept_correct_answers(capsys):
+    check_rbf(good_rbf)
+    check_posterior(good_posterior)
+    check_mll(good_mll)
+    assert capsys.readouterr().out.count("correct") == 3
+
+
+@pytest.mark.parametrize("bad, match", [
+    (lambda x1, x2, l, s: s * torch.exp(-0.5 * (((x1[:, None] - x2[None]) / l) ** 2).sum(-1) / l.mean()),
+     "rbf.*differs"),
+    (lambda x1, x2, l, s: s * torch.exp(-0.5 * ((x1[:, None] - x2[None]) ** 2 / l).sum(-1)),
+     "lengthscale is not squared"),
+    (lambda x1, x2, l, s: s * torch.exp(-(((x1[:, None] - x2[None]) / l) ** 2).sum(-1)),
+     "factor 1/2"),
+    (lambda x1, x2, l, s: good_rbf(x1, x2, l, s).T, "shape"),
+    (lambda x1, x2, l, s: good_rbf(x1, x2, l, s).numpy(), "torch.Tensor"),
+])
+def test_check_rbf_explains_mistakes(bad, match):
+    with pytest.raises(AssertionError, match=match):
+        check_rbf(bad)
+
+
+def test_check_posterior_explains_mistakes():
+    with pytest.raises(AssertionError, match="noise sigma_n\\^2 is added"):
+        check_posterior(lambda *a: (good_posterior(*a)[0], good_posterior(*a)[1] + a[5]))
+    with pytest.raises(AssertionError, match="posterior mean differs"):
+        check_posterior(lambda *a: (0.9 * good_posterior(*a)[0], good_posterior(*a)[1]))
+    with pytest.raises(AssertionError, match="tuple"):
+        check_posterior(lambda *a: good_posterior(*a)[0])
+
+
+@pytest.mark.parametrize("bad, match", [
+    (lambda *a: good_mll(*a) + 0.5 * len(a[0]) * math.log(2 * math.pi), "constant"),
+    (lambda *a: good_mll(*a) / len(a[0]), "divided by N"),
+    (lambda *a: -good_mll(*a), "sign is flipped"),
+    (lambda *a: good_mll(*a) + 1.0, "marginal log-likelihood differs"),
+])
+def test_check_mll_explains_mistakes(bad, match):
+    with pytest.raises(AssertionError, match=match):
+        check_mll(bad)
+
+
+def test_not_implemented_propagates():
+    def todo(*args):
+        raise NotImplementedError
+    with pytest.raises(NotImplementedError):
+        check_rbf(todo)

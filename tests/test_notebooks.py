@@ -1,0 +1,53 @@
+"""Notebooks: output-free in git, exercises up to date, every exercise check fails until solved.
+
+The chapters and solutions themselves are executed by nbval (`pytest --nbval-lax book solutions`,
+see the README's test command).
+"""
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+from lgp_minimal.exercises import generate_exercises
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted(p for d in ("book", "solutions", "exercises") for p in (ROOT / d).glob("*.ipynb"))
+EXERCISES = sorted((ROOT / "exercises").glob("*.ipynb"))
+
+
+def test_there_are_notebooks():
+    assert any(p.parent.name == "book" for p in NOTEBOOKS)
+    assert EXERCISES, "exercises/ is empty: run python -m lgp_minimal exercises"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_committed_notebooks_are_output_free(path):
+    nb = nbformat.read(path, as_version=4)
+    dirty = [i for i, c in enumerate(nb.cells)
+             if c.cell_type == "code" and (c.outputs or c.execution_count is not None)]
+    assert not dirty, f"{path.name}: cells {dirty} carry outputs; clear them before committing"
+
+
+def test_exercises_are_generated_from_solutions():
+    stale = generate_exercises(ROOT / "solutions", ROOT / "exercises", check=True)
+    assert not stale, f"stale: {stale}; run python -m lgp_minimal exercises"
+
+
+@pytest.mark.parametrize("path", EXERCISES, ids=lambda p: p.name)
+def test_every_exercise_check_fails_before_it_is_solved(path):
+    nb = nbformat.read(path, as_version=4)
+    checks = [i for i, c in enumerate(nb.cells) if "check" in c.metadata.get("tags", [])]
+    assert checks, f"{path.name} has no cell tagged 'check'"
+    env = dict(os.environ, LGP_BUDGET="ci", MPLBACKEND="Agg")
+    NotebookClient(nb, timeout=600, kernel_name="python3", allow_errors=True,
+                   resources={"metadata": {"path": str(path.parent)}}).execute(env=env)
+    for i, cell in enumerate(nb.cells):
+        errors = [o for o in cell.get("outputs", []) if o.output_type == "error"]
+        if i in checks:
+            assert errors, f"check cell {i} of {path.name} passes without a solution (vacuous check)"
+            assert errors[0].ename in ("NotImplementedError", "AssertionError"), \
+                f"check cell {i} of {path.name} fails with {errors[0].ename}, not the exercise's error"
+        else:
+            assert not errors, f"cell {i} of {path.name} (not a check) fails: {errors[0].ename}"
