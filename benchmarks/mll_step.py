@@ -2,7 +2,7 @@
 
 N = 2000, D = 4, E = 3, float64, CPU. GPyTorch 1.15.2 is run in the same process in its exact
 Cholesky mode (max_cholesky_size above N) and in its default mode (CG / Lanczos for N > 800).
-Prints the median of --repeats steps for each and the ratios. Not a timed test.
+Prints the median of --repeats steps for each (interleaved) and the ratios. Not a timed test.
 
     pip install -r requirements-bench.txt
     python benchmarks/mll_step.py [--n 2000] [--repeats 7]
@@ -18,14 +18,17 @@ import torch
 from lgp_minimal.gp import GP
 
 
-def median_time(step, repeats):
-    step()                                                  # warm-up
-    times = []
+def median_times(steps: dict, repeats: int) -> dict:
+    """Median seconds per step, the methods interleaved so that machine noise hits all alike."""
+    for step in steps.values():
+        step()                                              # warm-up
+    times = {name: [] for name in steps}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        step()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for name, step in steps.items():
+            t0 = time.perf_counter()
+            step()
+            times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def lgp_step(x, y, E):
@@ -85,22 +88,24 @@ def main():
     print(f"N={N} D={D} E={E} float64, torch threads={torch.get_num_threads()}, "
           f"median of {args.repeats} steps")
     gp, step = lgp_step(x, y, E)
-    t_lgp = median_time(step, args.repeats)
-    results = {"lgp_minimal (exact, analytic gradient)": t_lgp}
+    ours = "lgp_minimal (exact, analytic gradient)"
+    steps = {ours: step}
     try:
         import gpytorch
         m_chol, step_chol, mll = gpytorch_step(x, y, E, cholesky=True)
-        results[f"gpytorch {gpytorch.__version__} Cholesky mode"] = median_time(step_chol, args.repeats)
+        steps[f"gpytorch {gpytorch.__version__} Cholesky mode"] = step_chol
         _, step_cg, _ = gpytorch_step(x, y, E, cholesky=False)
-        results[f"gpytorch {gpytorch.__version__} default (CG) mode"] = median_time(step_cg, args.repeats)
+        steps[f"gpytorch {gpytorch.__version__} default (CG) mode"] = step_cg
         # exactness: same MLL per point as GPyTorch's Cholesky mode
         with torch.no_grad(), gpytorch.settings.max_cholesky_size(10**9):
             ref = mll(m_chol(*m_chol.train_inputs), m_chol.train_targets)
-        ours = gp.mll_per_point().detach()
-        print(f"MLL per point: lgp {ours.numpy()}  gpytorch-cholesky {ref.numpy()}  "
-              f"max rel diff {((ours - ref).abs() / ref.abs()).max().item():.1e}")
+        mine = gp.mll_per_point().detach()
+        print(f"MLL per point: lgp {mine.numpy()}  gpytorch-cholesky {ref.numpy()}  "
+              f"max rel diff {((mine - ref).abs() / ref.abs()).max().item():.1e}")
     except ImportError:
         print("gpytorch not installed: pip install -r requirements-bench.txt for the comparison")
+    results = median_times(steps, args.repeats)
+    t_lgp = results[ours]
     for name, t in results.items():
         print(f"{name:45s} {t * 1000:9.1f} ms   ratio lgp/this {t_lgp / t:5.2f}")
 
