@@ -17,7 +17,7 @@ book: $(BIN)/.installed
 
 ## make test: the whole suite (library units, notebooks through nbval at the ci budget, exercises)
 test: $(BIN)/.installed
-	MPLBACKEND=Agg LGP_BUDGET=ci $(BIN)/python -m pytest tests book solutions \
+	MPLBACKEND=Agg SDL_VIDEODRIVER=dummy LGP_BUDGET=ci $(BIN)/python -m pytest tests book solutions \
 		--nbval-lax --nbval-current-env -p no:cacheprovider
 
 ## make exercises: regenerate exercises/ from solutions/
