@@ -123,3 +123,25 @@ def test_not_implemented_propagates():
         raise NotImplementedError
     with pytest.raises(NotImplementedError):
         check_rbf(todo)
+
+
+def test_environment_checkers_accept_the_library_and_explain_mistakes():
+    import numpy as np
+
+    from lgp_minimal.data import stack_frames
+    from lgp_minimal.envs import cartpole_reward
+    from lgp_minimal.exercises import check_cartpole_reward, check_stack_frames
+    check_stack_frames(lambda f: stack_frames(f / 255.0))
+    check_cartpole_reward(cartpole_reward)
+    with pytest.raises(AssertionError, match="wrong order"):
+        check_stack_frames(lambda f: stack_frames(f / 255.0)[:, [3, 4, 5, 0, 1, 2]])
+    with pytest.raises(AssertionError, match="not scaled"):
+        check_stack_frames(lambda f: stack_frames(f.astype(float)))
+    with pytest.raises(AssertionError, match="shape"):
+        check_stack_frames(lambda f: np.moveaxis(stack_frames(f / 255.0), 1, -1))
+    with pytest.raises(AssertionError, match=r"upright is cos\(theta\)"):
+        check_cartpole_reward(lambda x, th, thd, u: np.cos(th) * cartpole_reward(x, 0 * th, thd, u))
+    with pytest.raises(AssertionError, match="force 10 u"):
+        check_cartpole_reward(lambda x, th, thd, u: cartpole_reward(x, th, thd, 10 * u))
+    with pytest.raises(AssertionError, match="differs"):
+        check_cartpole_reward(lambda x, th, thd, u: cartpole_reward(x, th, 0 * thd, u))
