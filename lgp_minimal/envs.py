@@ -8,9 +8,10 @@ Importing this module registers ``lgp/Pendulum-v0`` and ``lgp/CartPole-v0`` with
   (apply -u), and a viscous ``friction`` (torque u - friction * theta_dot).
 - CartPole: gymnasium CartPole-v1's physics (Euler, tau 0.02) with a continuous force in
   [-10, 10], no termination, the DM-Control smooth reward, a wider pole. The track is bounded by
-  inelastic walls at |x| = 2.2 m, where the cart box meets the frame edge: a step that would
-  cross a wall puts the cart at the wall with zero cart velocity (the pole keeps its angular
-  state). Inside the walls the physics is CartPole-v1's.
+  inelastic walls at |x| = ``x_limit`` = 2.2 m, where the cart box meets the frame edge: a step
+  that would cross a wall puts the cart at the wall with zero cart velocity (the pole keeps its
+  angular state). Inside the walls the physics is CartPole-v1's. ``x_limit=None`` removes the
+  walls (the thesis's unbounded track, on which the cart can leave the picture).
 
 Both keep the physical state in ``env.unwrapped.state`` ([theta, theta_dot] and
 [x, x_dot, theta, theta_dot]) and render it with :mod:`lgp_minimal.rendering`.
@@ -142,6 +143,16 @@ class PendulumEnv(_FrameEnv):
         state = np.asarray(state)
         return np.stack([np.cos(state[..., 0]), np.sin(state[..., 0]), state[..., 1]], -1).astype(np.float32)
 
+    @staticmethod
+    def unobserve(obs):
+        """(..., 3) [cos, sin, theta_dot] -> (..., 2) [theta, theta_dot] (theta in (-pi, pi])."""
+        obs = np.asarray(obs, dtype=np.float64)
+        return np.stack([np.arctan2(obs[..., 1], obs[..., 0]), obs[..., 2]], -1)
+
+    def render_observed(self, obs) -> np.ndarray:
+        """Frames (B, H, W, 3) of observation-encoded states (B, 3), e.g. a model's predictions."""
+        return self.render_states(self.unobserve(obs))
+
     def step(self, action):
         u = _scalar_action(action, self.action_space)
         if self.invert_actions:
@@ -168,11 +179,11 @@ class CartPoleEnv(_FrameEnv):
     starts = ("upright", "hanging")
     state_size = 4
     gravity, masscart, tau, force_mag = 9.8, 1.0, 0.02, 10.0
-    x_limit = 2.2
 
     def __init__(self, render_mode=None, masspole=0.1, length=0.5, invert_actions=False,
-                 pole_width=0.2, frame_size=64):
+                 pole_width=0.2, frame_size=64, x_limit: float | None = 2.2):
         super().__init__(render_mode, frame_size)
+        self.x_limit = None if x_limit is None else _positive("x_limit", x_limit)
         self.masspole = _positive("masspole", masspole)
         self.length = _positive("length", length)          # half the pole's length, as gymnasium
         self.pole_width = _positive("pole_width", pole_width)
@@ -180,7 +191,7 @@ class CartPoleEnv(_FrameEnv):
         self.total_mass = self.masspole + self.masscart
         self.polemass_length = self.masspole * self.length
         self.action_space = spaces.Box(-self.force_mag, self.force_mag, (1,), np.float32)
-        high = np.array([self.x_limit, np.inf, 1.0, 1.0, np.inf], dtype=np.float32)
+        high = np.array([self.x_limit or np.inf, np.inf, 1.0, 1.0, np.inf], dtype=np.float32)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
 
     def reset(self, *, seed=None, options=None):
@@ -203,6 +214,16 @@ class CartPoleEnv(_FrameEnv):
         return np.stack([s[..., 0], s[..., 1], np.cos(s[..., 2]), np.sin(s[..., 2]), s[..., 3]],
                         -1).astype(np.float32)
 
+    @staticmethod
+    def unobserve(obs):
+        """(..., 5) [x, x_dot, cos, sin, theta_dot] -> (..., 4) [x, x_dot, theta, theta_dot]."""
+        o = np.asarray(obs, dtype=np.float64)
+        return np.stack([o[..., 0], o[..., 1], np.arctan2(o[..., 3], o[..., 2]), o[..., 4]], -1)
+
+    def render_observed(self, obs) -> np.ndarray:
+        """Frames (B, H, W, 3) of observation-encoded states (B, 5), e.g. a model's predictions."""
+        return self.render_states(self.unobserve(obs))
+
     def step(self, action):
         force = float(np.clip(_scalar_action(action, self.action_space), -self.force_mag, self.force_mag))
         if self.invert_actions:
@@ -219,7 +240,7 @@ class CartPoleEnv(_FrameEnv):
         x_dot = x_dot + self.tau * xacc
         theta = theta + self.tau * theta_dot
         theta_dot = theta_dot + self.tau * thetaacc
-        if abs(x) > self.x_limit:                               # inelastic wall
+        if self.x_limit is not None and abs(x) > self.x_limit:  # inelastic wall
             x, x_dot = math.copysign(self.x_limit, x), 0.0
         self.state = np.array([x, x_dot, theta, theta_dot], dtype=np.float64)
         return self.observe(self.state), float(reward), False, False, {}

@@ -1,10 +1,11 @@
 """Exact Gaussian process regression: E independent GPs on shared inputs.
 
-- Marginal log-likelihood, Eq. (3.3.13), with an analytic gradient (one custom autograd function,
-  no autograd through the Cholesky factorisation: that is what makes it fast).
+- Marginal log-likelihood, Eq. (3.3.13), with an analytic gradient (``mll.ExactMLL``: no autograd
+  through the Cholesky factorisation, which is what makes it fast).
 - Posterior mean and (co)variance, Eq. (3.3.11), with a deterministic mean function (Section 4.2).
-- Gamma hyperpriors, Eqs. (3.3.16)-(3.3.17), the signal-to-noise penalty, Eq. (5.4.1), and a
-  noise lower bound (Sections 5.4, 5.6).
+- Gamma hyperpriors, Eqs. (3.3.16)-(3.3.17), the signal-to-noise penalty, Eq. (5.4.1) (both in
+  ``priors``), and a noise lower bound (Sections 5.4, 5.6).
+- A fast batched posterior mean (``predict_mean``) for planners that query thousands of inputs.
 
 Conventions: ``lengthscale`` (E, D), ``outputscale`` = sigma_f^2 (E,), ``noise`` = sigma_n^2 (E,),
 each stored through a softplus (``noise = noise_bound + softplus(raw)``). GP linear algebra is
@@ -20,57 +21,23 @@ Chapter: book/03_gaussian_processes.ipynb.
 """
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 import torch
 from torch import nn
-from torch.autograd.function import once_differentiable
 from tqdm.auto import tqdm
 
 from .kernels import rbf
-from .linalg import safe_cholesky, sample_mvn
-
-LOG_2PI = math.log(2.0 * math.pi)
-FIX_HINT = ("Raise the noise lower bound (GP(..., noise_bound=1e-3)) or fit with the "
-            "signal-to-noise penalty (fit(..., snr_penalty=True), Eq. 5.4.1).")
+from .linalg import sample_mvn
+from .mll import ExactMLL, mll_forward
+from .priors import gamma_log_prob
+from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 
 
 def inverse_softplus(x: torch.Tensor) -> torch.Tensor:
     """softplus^-1(x) = x + log(1 - exp(-x)), stable for small and large x > 0."""
     return x + torch.log(-torch.expm1(-x))
-
-
-def gamma_log_prob(x: torch.Tensor, concentration: float, rate: float) -> torch.Tensor:
-    """Log density of Gamma(alpha=concentration, beta=rate) at x > 0, Eq. (3.3.17).
-
-    Eq. (3.3.17) is p(x) = beta^alpha / Gamma(alpha) x^(alpha-1) exp(-beta x). The thesis calls
-    beta the "scale", but in this density beta multiplies x, so it is the *rate* (mean alpha/beta),
-    which is also GPyTorch's GammaPrior(concentration, rate) that the thesis used. Fig. 3.7 agrees:
-    Gamma(1, 100) "restricts lengthscales to very small values" (mean 0.01) and Gamma(50, 1)
-    "overestimates" them (mean 50). So Section 5.6's priors mean: outputscale ~ Gamma(1, 5), an
-    exponential with mean 0.2, and lengthscale ~ Gamma(2, 0.5), mean 4 and mode 2.
-    """
-    if concentration <= 0 or rate <= 0:
-        raise ValueError(f"Gamma prior needs concentration > 0 and rate > 0, got "
-                         f"({concentration}, {rate})")
-    return (concentration * math.log(rate) - math.lgamma(concentration)
-            + (concentration - 1.0) * torch.log(x) - rate * x)
-
-
-def snr_penalty(outputscale: torch.Tensor, noise: torch.Tensor, max_ratio: float = 1000.0,
-                power: int = 30) -> torch.Tensor:
-    """Signal-to-noise penalty of Eq. (5.4.1), per output: (log(sigma_f / sigma_n) / log(max_ratio))^p.
-
-    Near 0 while sigma_f / sigma_n stays within [1/max_ratio, max_ratio], steep outside.
-    Takes the variances sigma_f^2 and sigma_n^2 (E,) and returns (E,).
-    """
-    log_ratio = 0.5 * (torch.log(outputscale) - torch.log(noise))   # log(sigma_f / sigma_n)
-    return (log_ratio / math.log(max_ratio)) ** power
-
-
-_snr_penalty = snr_penalty  # GP.fit's boolean argument of the same name shadows the function
 
 
 class IdentityMean(nn.Module):
@@ -85,66 +52,6 @@ class IdentityMean(nn.Module):
             raise ValueError(f"IdentityMean({self.n_outputs}) needs inputs with at least "
                              f"{self.n_outputs} dimensions, got D={x.shape[-1]}")
         return x[..., : self.n_outputs]                                  # (..., N, E)
-
-
-def _mll_forward(x, r, lengthscale, outputscale, noise):
-    """Shared forward of Eq. (3.3.13). Returns the terms, Ky = K + sigma_n^2 I, L and alpha."""
-    N = r.shape[-1]
-    Ky = rbf(x, x, lengthscale, outputscale)                              # (E, N, N)
-    Ky.diagonal(dim1=-2, dim2=-1).add_(noise.unsqueeze(-1))
-    L = safe_cholesky(Ky, names=[f"GP output {e}" for e in range(r.shape[0])], hint=FIX_HINT,
-                      what="kernel matrix K + sigma_n^2 I")
-    alpha = torch.cholesky_solve(r.unsqueeze(-1), L).squeeze(-1)          # (E, N) = Ky^-1 (y - mu)
-    data_fit = -0.5 * (r * alpha).sum(-1)                                 # -1/2 (y-mu)^T Ky^-1 (y-mu)
-    complexity = -torch.log(L.diagonal(dim1=-2, dim2=-1)).sum(-1)         # -1/2 log |Ky|
-    constant = torch.full_like(data_fit, -0.5 * N * LOG_2PI)              # -n/2 log 2 pi
-    return data_fit, complexity, constant, Ky, L, alpha
-
-
-class _ExactMLL(torch.autograd.Function):
-    """Eq. (3.3.13) for E GPs with the analytic gradient.
-
-    With P = (alpha alpha^T - Ky^-1) o K (elementwise), dMLL/dK = 1/2 (alpha alpha^T - Ky^-1), so
-    with M = P / 2, m = M 1 and X1 = [X, 1]:
-    dMLL/dsigma_n^2 = 1/2 (alpha^T alpha - tr Ky^-1);  dMLL/dsigma_f^2 = 1^T m / sigma_f^2;
-    dMLL/dl_d = sum_ij M_ij (x_id - x_jd)^2 / l_d^3 = (2 sum_i m_i x_id^2 - 2 x_d^T M x_d) / l_d^3
-    (M is symmetric); dMLL/dx_id = -2 (x_id m_i - (M X)_id) / l_d^2; dMLL/d(y - mu) = -alpha.
-    Everything comes from M X1 = 1/2 [alpha o (K (alpha o X1)) - (Ky^-1 o K) X1]: the rank-one part
-    needs no N x N pass, and K = Ky - sigma_n^2 I is corrected on the diagonal. Only first
-    derivatives (no double backward).
-    """
-
-    @staticmethod
-    def forward(ctx, x, r, lengthscale, outputscale, noise):
-        # x (N, D), r (E, N), lengthscale (E, D), outputscale (E,), noise (E,)
-        data_fit, complexity, constant, Ky, L, alpha = _mll_forward(x, r, lengthscale,
-                                                                    outputscale, noise)
-        ctx.save_for_backward(x, lengthscale, outputscale, noise, Ky, L, alpha)
-        # Eq. (3.3.13)
-        return data_fit + complexity + constant                           # (E,)
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, g):                                                 # g (E,)
-        x, lengthscale, outputscale, noise, Ky, L, alpha = ctx.saved_tensors
-        N, D = x.shape
-        X1 = torch.cat([x, x.new_ones(N, 1)], -1)                         # (N, D + 1)
-        W = torch.cholesky_inverse(L)                                     # (E, N, N) Ky^-1
-        W_diag = W.diagonal(dim1=-2, dim2=-1).clone()                     # (E, N)
-        grad_noise = 0.5 * g * (alpha.square().sum(-1) - W_diag.sum(-1))  # (E,)
-        aX = alpha.unsqueeze(-1) * X1                                     # (E, N, D + 1)
-        rank_one = alpha.unsqueeze(-1) * (Ky @ aX - noise[:, None, None] * aX)  # (aa^T o K) X1
-        inverse_part = W.mul_(Ky) @ X1 - (noise[:, None] * W_diag).unsqueeze(-1) * X1  # (Ky^-1 o K) X1
-        MX1 = 0.5 * g[:, None, None] * (rank_one - inverse_part)          # (E, N, D + 1)
-        MX, m = MX1[..., :D], MX1[..., D]                                 # (E, N, D), (E, N)
-        grad_outputscale = m.sum(-1) / outputscale                        # (E,)
-        S = 2.0 * (m @ x.square()) - 2.0 * (x * MX).sum(-2)               # (E, D)
-        grad_lengthscale = S / lengthscale.pow(3)
-        grad_x = None
-        if ctx.needs_input_grad[0]:
-            grad_x = (-2.0 * (m.unsqueeze(-1) * x - MX) / lengthscale.square().unsqueeze(-2)).sum(0)
-        grad_r = -g[:, None] * alpha                                      # (E, N)
-        return grad_x, grad_r, grad_lengthscale, grad_outputscale, grad_noise
 
 
 def _as_data(name: str, value, dtype, device, ndim: int) -> torch.Tensor:
@@ -193,6 +100,7 @@ class GP(nn.Module):
         self.mean = mean
         self._data_version = 0
         self._cache = None
+        self._mean_cache = None
         x, y = self._check_data(train_x, train_y, dtype, getattr(train_x, "device", None))
         E, D = y.shape[-1], x.shape[-1]
         self.register_buffer("train_x", x)
@@ -272,9 +180,15 @@ class GP(nn.Module):
 
     # ----- marginal likelihood --------------------------------------------------------------
     def log_marginal_likelihood(self) -> torch.Tensor:
-        """Eq. (3.3.13) for each output, summed over the N points (not divided by N): (E,)."""
-        return _ExactMLL.apply(self.train_x, self._residuals(), self.lengthscale,
-                               self.outputscale, self.noise)
+        """Eq. (3.3.13) for each output, summed over the N points (not divided by N): (E,).
+
+        The factorisation it computes also fills the prediction cache.
+        """
+        keep = []
+        mll = ExactMLL.apply(self.train_x, self._residuals(), self.lengthscale,
+                             self.outputscale, self.noise, keep)
+        self._cache = (self._cache_key(), keep[0].detach(), keep[1].detach())
+        return mll
 
     def mll_per_point(self) -> torch.Tensor:
         """Eq. (3.3.13) divided by N, GPyTorch's convention (Table 5.3): (E,)."""
@@ -282,7 +196,7 @@ class GP(nn.Module):
 
     def mll_terms(self) -> dict[str, torch.Tensor]:
         """The three terms of Eq. (3.3.13), each (E,): data_fit, complexity, constant."""
-        data_fit, complexity, constant, *_ = _mll_forward(
+        data_fit, complexity, constant, *_ = mll_forward(
             self.train_x, self._residuals(), self.lengthscale, self.outputscale, self.noise)
         return {"data_fit": data_fit, "complexity": complexity, "constant": constant}
 
@@ -299,12 +213,12 @@ class GP(nn.Module):
     def _factor(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Cholesky factor L (E, N, N) of K + sigma_n^2 I and alpha = Ky^-1 (y - mu) (E, N)."""
         if self._needs_graph():
-            return _mll_forward(self.train_x, self._residuals(), self.lengthscale,
+            return mll_forward(self.train_x, self._residuals(), self.lengthscale,
                                 self.outputscale, self.noise)[4:]
         key = self._cache_key()
         if self._cache is None or self._cache[0] != key:
             with torch.no_grad():
-                L, alpha = _mll_forward(self.train_x, self._residuals(), self.lengthscale,
+                L, alpha = mll_forward(self.train_x, self._residuals(), self.lengthscale,
                                         self.outputscale, self.noise)[4:]
             self._cache = (key, L, alpha)
         return self._cache[1], self._cache[2]
@@ -339,6 +253,36 @@ class GP(nn.Module):
             var = var + self.noise[:, None]
         return mean, var.mT                                               # (M, E), (M, E)
 
+    def predict_mean(self, test_x: torch.Tensor, dtype: torch.dtype | None = None) -> torch.Tensor:
+        """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E).
+
+        Caches the scaled training inputs and alpha = Ky^-1 (y - mu) (in ``dtype``, default the
+        GP's) and evaluates K_*^T alpha as one batched matmul, one exp and one matmul, without
+        the checks of ``predict``. Without gradients only; with them it falls back to ``predict``.
+        """
+        if self._needs_graph() or test_x.requires_grad:
+            return self.predict(test_x)[0]
+        dtype = dtype or self.train_x.dtype
+        key = (self._cache_key(), dtype)
+        if self._mean_cache is None or self._mean_cache[0] != key:
+            _, alpha = self._factor()
+            with torch.no_grad():
+                z = self.train_x / self.lengthscale.unsqueeze(-2)                # (E, N, D)
+                h = -0.5 * z.square().sum(-1, keepdim=True)                      # (E, N, 1)
+                # log k(x_*, x_n) = [z_*, 1, h_*] . [z_n, h_n + log sigma_f^2, 1], as in kernels.rbf
+                features = torch.cat([z, h + torch.log(self.outputscale)[:, None, None],
+                                      torch.ones_like(h)], -1)                   # (E, N, D + 2)
+            self._mean_cache = (key, features.to(dtype).mT.contiguous(), alpha.to(dtype).unsqueeze(-1))
+        _, train_features, alpha = self._mean_cache
+        with torch.no_grad():
+            x = test_x.to(dtype)
+            z = x / self.lengthscale.to(dtype).unsqueeze(-2)                     # (E, M, D)
+            h = -0.5 * z.square().sum(-1, keepdim=True)
+            query = torch.cat([z, torch.ones_like(h), h], -1)                    # (E, M, D + 2)
+            K = torch.bmm(query, train_features).exp_()                          # (E, M, N)
+            mean = torch.bmm(K, alpha).squeeze(-1).mT                            # (M, E)
+            return (self.prior_mean(x) + mean).to(self.train_x.dtype)
+
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
                          noise: bool = False) -> torch.Tensor:
         """Joint samples of f (or y with ``noise=True``) at test_x (M, D): (S, M, E)."""
@@ -348,7 +292,8 @@ class GP(nn.Module):
     # ----- hyperparameter optimisation --------------------------------------------------------
     def fit(self, iterations: int, lr: float = 0.1, outputscale_prior: tuple | None = None,
             lengthscale_prior: tuple | None = None, snr_penalty: bool = False,
-            progress: bool = True) -> dict[str, np.ndarray]:
+            progress: bool = True, callback: Callable[[], dict] | None = None
+            ) -> dict[str, np.ndarray]:
         """Maximise the MLL with Adam, Eqs. (3.3.14)/(3.3.16).
 
         loss = -(sum_e MLL_e + log p(theta)) / N + sum_e penalty_e, i.e. GPyTorch's per-point
@@ -360,6 +305,8 @@ class GP(nn.Module):
             outputscale_prior / lengthscale_prior: (concentration, rate) of a Gamma prior on
                 sigma_f^2 / on every lengthscale (see ``gamma_log_prob``), or None.
             snr_penalty: add Eq. (5.4.1). progress: show a tqdm bar.
+            callback: called (without gradients) at every recorded iteration; the values of the
+                dict it returns are recorded under their keys (e.g. a validation RMSE).
         Returns:
             history with, per iteration (before its step): ``mll`` (T, E), ``loss`` (T,),
             ``lengthscale`` (T, E, D), ``outputscale`` (T, E), ``noise`` (T, E) (numpy arrays),
@@ -384,6 +331,10 @@ class GP(nn.Module):
             for key, value in (("mll", mll), ("loss", loss), ("lengthscale", self.lengthscale),
                                ("outputscale", self.outputscale), ("noise", self.noise)):
                 rows[key].append(value.detach().cpu().numpy().copy())
+            if callback is not None:
+                with torch.no_grad():
+                    for key, value in callback().items():
+                        rows.setdefault(key, []).append(np.asarray(value))
             if it == iterations:
                 break                                   # last row: the final hyperparameters
             optimizer.zero_grad()

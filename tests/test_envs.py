@@ -65,11 +65,24 @@ def test_cartpole_equals_gymnasium_inside_the_walls(masspole, invert):
         ref.force_mag = abs(applied)                       # a discrete action with that magnitude
         ref.steps_beyond_terminated = None
         ref.step(1 if applied > 0 else 0)
-        if abs(ours.unwrapped.state[0]) >= ours.unwrapped.x_limit:
+        if abs(ours.unwrapped.state[0]) >= 2.2:
             break
         np.testing.assert_allclose(ours.unwrapped.state, ref.state, rtol=1e-12, atol=1e-12)
         assert not term and not trunc                     # no termination, even fallen over
         ref.state = ours.unwrapped.state.copy()
+
+
+def test_cartpole_without_walls_is_cartpole_v1_everywhere():
+    ours = gymnasium.make("lgp/CartPole-v0", x_limit=None).unwrapped
+    ref = gymnasium.make("CartPole-v1").unwrapped
+    ours.reset(options={"state": [2.1, 3.0, 0.1, 0.0]})
+    ref.reset(seed=0)
+    ref.state = ours.state.copy()
+    for _ in range(30):
+        ours.step([10.0])
+        ref.steps_beyond_terminated = None
+        ref.step(1)
+    assert ours.state[0] > 3 and np.allclose(ours.state, ref.state, rtol=1e-12, atol=1e-12)
 
 
 def test_cartpole_wall_stops_the_cart():

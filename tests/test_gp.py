@@ -7,7 +7,9 @@ import torch
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-from lgp_minimal.gp import GP, IdentityMean, _ExactMLL, gamma_log_prob, snr_penalty
+from lgp_minimal.gp import GP, IdentityMean
+from lgp_minimal.mll import ExactMLL
+from lgp_minimal.priors import gamma_log_prob, snr_penalty
 from lgp_minimal.linalg import NotPositiveDefiniteError
 
 DT = torch.float64
@@ -68,7 +70,7 @@ def test_gradcheck_of_the_analytic_mll_gradient():
     args = (torch.randn(N, D, generator=g, dtype=DT), torch.randn(E, N, generator=g, dtype=DT),
             torch.rand(E, D, generator=g, dtype=DT) + 0.5, torch.rand(E, generator=g, dtype=DT) + 0.5,
             torch.rand(E, generator=g, dtype=DT) * 0.3 + 0.05)
-    assert torch.autograd.gradcheck(_ExactMLL.apply, [a.clone().requires_grad_() for a in args])
+    assert torch.autograd.gradcheck(ExactMLL.apply, [a.clone().requires_grad_() for a in args])
 
 
 def test_analytic_gradient_equals_autograd_through_cholesky():

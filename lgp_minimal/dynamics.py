@@ -1,0 +1,133 @@
+"""GP dynamics models: one GP per state dimension on inputs [s, a] (Sections 4.1, 4.2, 5.6).
+
+The transition s_{t+1} = f(s_t, a_t) + eps of the state-space model (4.1.1) is learned with E
+independent GPs, f_i ~ GP(proj_i, k_RBF^(i)): the prior mean of output i is state coordinate i
+(the identity mean of Section 4.2, equivalent to PILCO's GP on state differences), so far from the
+data the model predicts an unchanged state instead of s_{t+1} = 0.
+
+Section 5.6's training: Adam with lr 0.1 on the per-point MLL, a Gamma(1, 5) prior on each
+outputscale sigma_f^2 and Gamma(2, 0.5) on each lengthscale ((concentration, rate), see
+``priors.gamma_log_prob``: means 0.2 and 4), the signal-to-noise penalty (5.4.1) and the noise
+lower bound 1e-4.
+
+Thesis: Sections 4.1, 4.2, 5.4, 5.6. Chapter: book/05_6_gp_dynamics_on_states.ipynb.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from .gp import GP, IdentityMean
+
+OUTPUTSCALE_PRIOR = (1.0, 5.0)
+LENGTHSCALE_PRIOR = (2.0, 0.5)
+
+
+def transitions(states, actions) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Stack rollouts into transitions: states (n, T + 1, S), actions (n, T, A) ->
+    S (n T, S), A (n T, A), S' (n T, S) as float64 tensors (Section 4.2's matrices)."""
+    states = torch.as_tensor(np.asarray(states), dtype=torch.float64)
+    actions = torch.as_tensor(np.asarray(actions), dtype=torch.float64)
+    if states.dim() != 3 or actions.dim() != 3 or states.shape[:2] != (actions.shape[0], actions.shape[1] + 1):
+        raise ValueError(f"states must be (n, T + 1, S) and actions (n, T, A); got "
+                         f"{tuple(states.shape)} and {tuple(actions.shape)}")
+    S, A = states.shape[-1], actions.shape[-1]
+    return (states[:, :-1].reshape(-1, S), actions.reshape(-1, A), states[:, 1:].reshape(-1, S))
+
+
+class GPDynamics(nn.Module):
+    """s_{t+1} ~ N(mean, var) from [s_t, a_t], one identity-mean GP per state dimension.
+
+    Args:
+        state_dim: S. action_dim: A.
+        outputscale_prior, lengthscale_prior: Gamma (concentration, rate) or None.
+        snr_penalty: use Eq. (5.4.1) in ``fit``. noise_bound: lower bound on sigma_n^2.
+        dtype: of the GP linear algebra (float64; float32 shows the instabilities of Section 5.4).
+    """
+
+    def __init__(self, state_dim: int, action_dim: int, outputscale_prior=OUTPUTSCALE_PRIOR,
+                 lengthscale_prior=LENGTHSCALE_PRIOR, snr_penalty: bool = True,
+                 noise_bound: float = 1e-4, dtype: torch.dtype = torch.float64):
+        super().__init__()
+        if state_dim < 1 or action_dim < 1:
+            raise ValueError(f"state_dim and action_dim must be >= 1, got {state_dim}, {action_dim}")
+        self.state_dim, self.action_dim = state_dim, action_dim
+        self.outputscale_prior, self.lengthscale_prior = outputscale_prior, lengthscale_prior
+        self.snr_penalty, self.noise_bound, self.dtype = snr_penalty, noise_bound, dtype
+        self.gp: GP | None = None
+
+    # ----- evidence ----------------------------------------------------------------------------
+    def _inputs(self, states, actions) -> torch.Tensor:
+        states = torch.as_tensor(states, dtype=torch.float64)
+        actions = torch.as_tensor(actions, dtype=torch.float64)
+        if states.dim() != 2 or states.shape[-1] != self.state_dim:
+            raise ValueError(f"states must be (B, {self.state_dim}), got {tuple(states.shape)}")
+        if actions.dim() != 2 or actions.shape != (states.shape[0], self.action_dim):
+            raise ValueError(f"actions must be ({states.shape[0]}, {self.action_dim}), got "
+                             f"{tuple(actions.shape)}")
+        return torch.cat([states, actions], -1)                               # (B, S + A)
+
+    def set_data(self, states, actions, next_states) -> None:
+        """Replace the evidence with transitions (B, S), (B, A), (B, S), keeping the
+        hyperparameters (Section 5.9); the first call creates the GPs."""
+        x = self._inputs(states, actions)
+        y = torch.as_tensor(next_states, dtype=torch.float64)
+        if y.shape != (x.shape[0], self.state_dim):
+            raise ValueError(f"next_states must be ({x.shape[0]}, {self.state_dim}), got {tuple(y.shape)}")
+        if self.gp is None:
+            self.gp = GP(x, y, mean=IdentityMean(self.state_dim), noise_bound=self.noise_bound,
+                         dtype=self.dtype)
+        else:
+            self.gp.set_data(x, y)
+
+    def extend_data(self, states, actions, next_states) -> None:
+        """Append transitions to the evidence, keeping the hyperparameters."""
+        self._require_gp()
+        x = self._inputs(states, actions)
+        y = torch.as_tensor(next_states, dtype=self.gp.train_y.dtype)
+        self.gp.set_data(torch.cat([self.gp.train_x, x.to(self.gp.train_x.dtype)]),
+                         torch.cat([self.gp.train_y, y]))
+
+    def _require_gp(self) -> GP:
+        if self.gp is None:
+            raise RuntimeError("the model has no evidence yet: call fit(...) or set_data(...) first")
+        return self.gp
+
+    # ----- training ------------------------------------------------------------------------------
+    def fit(self, states, actions, next_states, iterations: int, lr: float = 0.1,
+            validation: tuple | None = None, progress: bool = True) -> dict[str, np.ndarray]:
+        """Fit the hyperparameters on transitions (N, S), (N, A), (N, S) (Section 5.6).
+
+        ``validation``: optional (states, actions, next_states) whose one-step RMSE is recorded
+        every iteration (``history["val_rmse"]``). Returns ``GP.fit``'s history, whose ``mll``
+        is per GP, summed over the N points.
+        """
+        self.set_data(states, actions, next_states)
+        callback = None
+        if validation is not None:
+            vx = self._inputs(validation[0], validation[1])
+            vy = torch.as_tensor(validation[2], dtype=torch.float64)
+            callback = lambda: {"val_rmse": (self.gp.predict_mean(vx) - vy).square().mean().sqrt().item()}
+        return self.gp.fit(iterations, lr=lr, outputscale_prior=self.outputscale_prior,
+                           lengthscale_prior=self.lengthscale_prior, snr_penalty=self.snr_penalty,
+                           progress=progress, callback=callback)
+
+    # ----- prediction ----------------------------------------------------------------------------
+    def predict(self, states, actions) -> tuple[torch.Tensor, torch.Tensor]:
+        """p(s_{t+1} | s_t, a_t) of Section 4.2: mean (B, S) and variance (B, S), noise included."""
+        return self._require_gp().predict(self._inputs(states, actions), noise=True)
+
+    def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
+        """The mean of p(s_{t+1} | s_t, a_t) only, for planning: (B, S) (fast, cached solves, no
+        gradients; use ``predict`` for a differentiable prediction)."""
+        gp = self._require_gp()
+        with torch.no_grad():
+            x = torch.cat([torch.as_tensor(states, dtype=torch.float64),
+                           torch.as_tensor(actions, dtype=torch.float64)], -1)
+            return gp.predict_mean(x, dtype=dtype)
+
+    def one_step_rmse(self, states, actions, next_states) -> float:
+        """Root mean squared error of the predicted mean over points and state dimensions."""
+        target = torch.as_tensor(next_states, dtype=torch.float64)
+        return (self.predict_mean(states, actions) - target).square().mean().sqrt().item()
