@@ -28,6 +28,7 @@ exercises: $(BIN)/.installed
 bench: $(BIN)/.installed
 	$(BIN)/python -m pip install -r requirements-bench.txt
 	$(BIN)/python benchmarks/mll_step.py
+	$(BIN)/python benchmarks/predict_mean.py
 
 ## make jupyter: open the chapters in JupyterLab
 jupyter: $(BIN)/.installed

@@ -145,3 +145,34 @@ def test_environment_checkers_accept_the_library_and_explain_mistakes():
         check_cartpole_reward(lambda x, th, thd, u: cartpole_reward(x, th, thd, 10 * u))
     with pytest.raises(AssertionError, match="differs"):
         check_cartpole_reward(lambda x, th, thd, u: cartpole_reward(x, th, 0 * thd, u))
+
+
+def test_dynamics_checkers_accept_the_library_and_explain_mistakes():
+    import torch
+
+    from lgp_minimal.dynamics import GPDynamics
+    from lgp_minimal.exercises import _zero_mean_prediction, check_dynamics_mean, check_mean_propagation
+    from lgp_minimal.propagation import mean_propagation
+
+    def library_mean(S, A, S_next, states, actions, lengthscale, outputscale, noise):
+        model = GPDynamics(S.shape[1], A.shape[1], noise_bound=0.0)
+        model.set_data(S, A, S_next)
+        model.gp.set_hyperparameters(lengthscale=lengthscale, outputscale=outputscale, noise=noise)
+        return model.predict_mean(states, actions)
+
+    class Wrap:
+        def __init__(self, fn):
+            self.predict_mean = lambda s, a, dtype=None: fn(s, a)
+
+    check_dynamics_mean(library_mean)
+    check_mean_propagation(lambda predict, s0, actions: mean_propagation(Wrap(predict), s0, actions))
+    zero_mean = lambda S, A, S2, s, a, l, o, n: _zero_mean_prediction(
+        S, A, S2, s, a, dict(lengthscale=l, outputscale=o, noise=n))
+    with pytest.raises(AssertionError, match="identity mean is missing"):
+        check_dynamics_mean(zero_mean)
+    with pytest.raises(AssertionError, match="s0 is included"):
+        check_mean_propagation(lambda p, s0, a: torch.cat(
+            [s0[:, None], mean_propagation(Wrap(p), s0, a)[:, :-1]], 1))
+    with pytest.raises(AssertionError, match="shape"):
+        check_mean_propagation(lambda p, s0, a: mean_propagation(Wrap(p), s0, a).transpose(0, 1))
+
