@@ -1,6 +1,7 @@
 """Propagating states through a learned dynamics model (Section 4.6).
 
 - Mean propagation (4.6.1): feed the predicted mean back as the next input.
+- Moment matching (4.6.2) and Monte-Carlo particles (Chapter 6), from ``moment_matching``.
 
 Any model with ``predict_mean(states (B, S), actions (B, A)) -> (B, S)`` works (``GPDynamics``
 and, in latent space, the latent models).
@@ -10,6 +11,11 @@ Thesis: Section 4.6.
 from __future__ import annotations
 
 import torch
+
+from .moment_matching import moment_matching, moment_matching_propagation, monte_carlo_propagation
+
+__all__ = ["mean_propagation", "moment_matching", "moment_matching_propagation",
+           "monte_carlo_propagation"]
 
 
 def mean_propagation(model, s0, actions, dtype: torch.dtype | None = None) -> torch.Tensor:

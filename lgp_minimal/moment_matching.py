@@ -1,0 +1,183 @@
+"""Exact moment matching for GPs with RBF-ARD kernels and Gaussian inputs (Section 4.6.2).
+
+For x ~ N(m, Sigma) and E independent GPs f_a, the predictive distribution of f(x) is not Gaussian;
+moment matching returns its exact mean, covariance and the input-output covariance
+(Quinonero-Candela et al. 2003; Deisenroth and Rasmussen 2011). With Lambda_a = diag(l_a^2),
+beta_a = Ky_a^-1 (y_a - mu(X)) and nu_i = x_i - m:
+
+    mean      mu_a = sum_i beta_ai q_ai,
+              q_ai = sf2_a |Sigma Lambda_a^-1 + I|^(-1/2) exp(-1/2 nu_i^T (Sigma + Lambda_a)^-1 nu_i)
+    in-out    cov[x, f_a] = Sigma (Sigma + Lambda_a)^-1 sum_i beta_ai q_ai nu_i
+    2nd mom.  E[f_a f_b] = beta_a^T Q_ab beta_b,  Q_ab,ij = k_a(x_i, m) k_b(x_j, m) |R_ab|^(-1/2)
+              exp(1/2 z_ij^T R_ab^-1 Sigma z_ij),  R_ab = Sigma (Lambda_a^-1 + Lambda_b^-1) + I,
+              z_ij = Lambda_a^-1 nu_i + Lambda_b^-1 nu_j
+    cov       S_ab = E[f_a f_b] - mu_a mu_b  (+ sf2_a - tr(Ky_a^-1 Q_aa) when a = b).
+
+What makes it fast: T = R_ab^-1 Sigma is symmetric, so the exponent splits into a part of i, a
+part of j and the bilinear a_i^T T b_j with a_i = Lambda_a^-1 nu_i, b_j = Lambda_b^-1 nu_j. Every
+Q_ab is therefore one matmul of two (N, D + 2) feature matrices and one exp, and the weighted sum
+sum_ij Q_ij W_ij (W = beta_a beta_b^T - [a = b] Ky_a^-1) one matrix-vector product over the
+flattened Q. Nothing else is O(N^2). Inputs are processed in chunks to bound memory.
+
+A mean function: zero, or the identity mean of Section 4.2 (f(x) = x_{:E} + g(x), g a zero-mean
+GP on the differences); then mean, covariance and cross-covariance gain the terms of x_{:E}.
+
+Thesis: Sections 4.6.2, 4.6.3, Chapter 6. Shapes: B inputs, N training points, D, E.
+"""
+from __future__ import annotations
+
+import torch
+
+from .gp import GP, IdentityMean
+
+
+def _cached_terms(gp: GP):
+    """beta (E, N) and the pair weights W (E, E, N * N), cached per data / hyperparameters."""
+    key = gp._cache_key()
+    cache = getattr(gp, "_mm_cache", None)
+    if cache is None or cache[0] != key:
+        with torch.no_grad():
+            L, beta = gp._factor()
+            Kinv = torch.cholesky_inverse(L)                                  # (E, N, N)
+            W = beta[:, None, :, None] * beta[None, :, None, :]               # (E, E, N, N)
+            idx = torch.arange(beta.shape[0])
+            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1
+            cache = (key, beta, W.flatten(-2))
+        gp._mm_cache = cache
+    return cache[1], cache[2]
+
+
+def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool = False,
+                    chunk: int = 8) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Exact predictive moments of f(x) for x ~ N(mean (B, D), cov (B, D, D)).
+
+    Returns mean (B, E), covariance (B, E, E) of the latent f (plus sigma_n^2 on the diagonal
+    with ``noise=True``), and the input-output covariance cov[x, f(x)] (B, D, E).
+    Differentiable in ``mean`` and ``cov`` (the GP's hyperparameters are held fixed).
+    ``chunk`` inputs share one batched matmul (memory about chunk x E(E+1)/2 x N^2 x 8 bytes).
+    """
+    if gp.mean is not None and not isinstance(gp.mean, IdentityMean):
+        raise NotImplementedError("moment_matching supports a zero mean or IdentityMean only")
+    X = gp.train_x                                                            # (N, D)
+    N, D = X.shape
+    mean = torch.as_tensor(mean, dtype=X.dtype)
+    cov = torch.as_tensor(cov, dtype=X.dtype)
+    if mean.dim() != 2 or mean.shape[1] != D or cov.shape != (mean.shape[0], D, D):
+        raise ValueError(f"mean must be (B, {D}) and cov (B, {D}, {D}); got {tuple(mean.shape)} "
+                         f"and {tuple(cov.shape)}")
+    if not (torch.isfinite(mean).all() and torch.isfinite(cov).all()):
+        raise ValueError("mean and cov must be finite")
+    beta, W = _cached_terms(gp)
+    with torch.no_grad():
+        ls2 = gp.lengthscale.detach().square()                                # (E, D) Lambda
+        sf2 = gp.outputscale.detach()                                         # (E,)
+        sn2 = gp.noise.detach()
+    E = ls2.shape[0]
+    outs = [_moments_chunk(X, beta, W, ls2, sf2, mean[s:s + chunk], cov[s:s + chunk])
+            for s in range(0, mean.shape[0], chunk)]
+    M, S, C = (torch.cat(parts) for parts in zip(*outs))
+    if isinstance(gp.mean, IdentityMean):
+        # f = x_{:E} + g: E[f] = m_{:E} + E[g]; cov[x, f] = Sigma_{:, :E} + cov[x, g];
+        # cov[f] = Sigma_{:E, :E} + cov[g] + cov[x_{:E}, g] + cov[x_{:E}, g]^T
+        M = M + mean[:, :E]
+        S = S + cov[:, :E, :E] + C[:, :E] + C[:, :E].mT
+        C = C + cov[:, :, :E]
+    if noise:
+        S = S + torch.diag_embed(sn2.expand(S.shape[0], E))
+    return M, 0.5 * (S + S.mT), C
+
+
+def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma):
+    """Moments of the zero-mean GP for a chunk of inputs: m (b, D), Sigma (b, D, D)."""
+    b, D = m.shape
+    E, N = beta.shape
+    nu = X[None] - m[:, None]                                                 # (b, N, D)
+    eye = torch.eye(D, dtype=X.dtype)
+    # ----- mean and input-output covariance
+    SL = Sigma[:, None] + torch.diag_embed(ls2)[None]                          # (b, E, D, D) Sigma + Lambda_a
+    Lc = torch.linalg.cholesky(SL)
+    sol = torch.cholesky_solve(nu[:, None].mT.expand(b, E, D, N), Lc)          # (b, E, D, N) (Sigma+Lambda)^-1 nu^T
+    quad = (nu[:, None].mT * sol).sum(-2)                                      # (b, E, N)
+    # |Sigma Lambda^-1 + I| = |Sigma + Lambda| / |Lambda|
+    logdet = 2 * torch.log(torch.diagonal(Lc, dim1=-2, dim2=-1)).sum(-1) - torch.log(ls2).sum(-1)
+    q = sf2[:, None] * torch.exp(-0.5 * quad - 0.5 * logdet[..., None])         # (b, E, N)
+    bq = beta * q                                                              # (b, E, N)
+    M = bq.sum(-1)                                                             # (b, E)
+    C = Sigma @ (sol @ bq.unsqueeze(-1)).squeeze(-1).mT                        # (b, D, E)
+    # ----- second moments, pair by pair (a <= b)
+    iLam = 1.0 / ls2                                                           # (E, D)
+    log_k = torch.log(sf2)[:, None] - 0.5 * (nu[:, None] ** 2 * iLam[None, :, None]).sum(-1)  # (b, E, N)
+    S = M.new_zeros(b, E, E)
+    for a in range(E):
+        for c in range(a, E):
+            R = Sigma * (iLam[a] + iLam[c])[None, None, :] + eye               # (b, D, D)
+            T = torch.linalg.solve(R, Sigma)                                   # R^-1 Sigma, symmetric
+            T = 0.5 * (T + T.mT)
+            za, zc = nu * iLam[a], nu * iLam[c]                                # (b, N, D)
+            zaT = za @ T                                                       # (b, N, D)
+            u = log_k[:, a] + 0.5 * (zaT * za).sum(-1) - 0.5 * torch.logdet(R)[:, None]  # (b, N)
+            w = log_k[:, c] + 0.5 * ((zc @ T) * zc).sum(-1)                    # (b, N)
+            left = torch.cat([zaT, u[..., None], torch.ones_like(u[..., None])], -1)
+            right = torch.cat([zc, torch.ones_like(w[..., None]), w[..., None]], -1)
+            Q = torch.bmm(left, right.mT).exp_()                               # (b, N, N) Q_ac
+            weighted = Q.reshape(b, N * N) @ W[a, c]                           # (b,) sum Q o W
+            value = weighted - M[:, a] * M[:, c] + (sf2[a] if a == c else 0.0)
+            S[:, a, c] = value
+            S[:, c, a] = value
+    return M, S, C
+
+
+def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True):
+    """Carry a Gaussian state belief through H steps of a ``GPDynamics`` (Section 4.6.2).
+
+    The input of each step is the joint Gaussian of [s_t, a_t] with a known action (zero action
+    covariance); the identity mean adds the state and its cross-covariances.
+
+    Args: mean0 (B, S), cov0 (B, S, S), actions (B, H, A).
+    Returns: means (B, H, S) and covariances (B, H, S, S) of s_1 .. s_H.
+    """
+    gp = model._require_gp()
+    m = torch.as_tensor(mean0, dtype=gp.train_x.dtype)
+    P = torch.as_tensor(cov0, dtype=gp.train_x.dtype)
+    actions = torch.as_tensor(actions, dtype=gp.train_x.dtype)
+    B, H, A = actions.shape
+    S = m.shape[1]
+    means, covs = [], []
+    for t in range(H):
+        x_mean = torch.cat([m, actions[:, t]], -1)                             # (B, S + A)
+        x_cov = m.new_zeros(B, S + A, S + A)
+        x_cov[:, :S, :S] = P
+        m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
+        means.append(m)
+        covs.append(P)
+    return torch.stack(means, 1), torch.stack(covs, 1)
+
+
+def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: int,
+                            noise: bool = True):
+    """Particles through H steps of a ``GPDynamics``: each particle draws its next state from the
+    GP's predictive at its own state (Chapter 6's alternative to moment matching).
+
+    Returns sample means (B, H, S), sample covariances (B, H, S, S) and particles (B, P, H, S).
+    """
+    gp = model._require_gp()
+    g = torch.Generator().manual_seed(seed)
+    m = torch.as_tensor(mean0, dtype=torch.float64)
+    P = torch.as_tensor(cov0, dtype=torch.float64)
+    actions = torch.as_tensor(actions, dtype=torch.float64)
+    B, H, A = actions.shape
+    S = m.shape[1]
+    L = torch.linalg.cholesky(P + 1e-12 * torch.eye(S, dtype=P.dtype))
+    s = m[:, None] + (L[:, None] @ torch.randn(B, n_samples, S, 1, generator=g, dtype=P.dtype)).squeeze(-1)
+    particles = []
+    with torch.no_grad():
+        for t in range(H):
+            a = actions[:, t, None].expand(B, n_samples, A).reshape(-1, A)
+            mu, var = gp.predict(torch.cat([s.reshape(-1, S), a], -1), noise=noise)
+            s = (mu + var.sqrt() * torch.randn(mu.shape, generator=g, dtype=mu.dtype)).reshape(B, n_samples, S)
+            particles.append(s)
+    particles = torch.stack(particles, 2)                                      # (B, P, H, S)
+    centred = particles - particles.mean(1, keepdim=True)
+    covs = torch.einsum("bphi,bphj->bhij", centred, centred) / (n_samples - 1)
+    return particles.mean(1), covs, particles
+
