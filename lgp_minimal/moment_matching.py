@@ -73,7 +73,11 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
         sf2 = gp.outputscale.detach()                                         # (E,)
         sn2 = gp.noise.detach()
     E = ls2.shape[0]
-    outs = [_moments_chunk(X, beta, W, ls2, sf2, mean[s:s + chunk], cov[s:s + chunk])
+    # Without gradients the N x N blocks go to one reused buffer: allocating fresh pages for every
+    # block costs more than the matmul and the exp together.
+    differentiable = torch.is_grad_enabled() and (mean.requires_grad or cov.requires_grad)
+    buffer = None if differentiable else X.new_empty(min(chunk, mean.shape[0]), N, N)
+    outs = [_moments_chunk(X, beta, W, ls2, sf2, mean[s:s + chunk], cov[s:s + chunk], buffer)
             for s in range(0, mean.shape[0], chunk)]
     M, S, C = (torch.cat(parts) for parts in zip(*outs))
     if isinstance(gp.mean, IdentityMean):
@@ -87,8 +91,10 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
     return M, 0.5 * (S + S.mT), C
 
 
-def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma):
-    """Moments of the zero-mean GP for a chunk of inputs: m (b, D), Sigma (b, D, D)."""
+def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma, buffer=None):
+    """Moments of the zero-mean GP for a chunk of inputs: m (b, D), Sigma (b, D, D).
+
+    ``buffer`` (>= b, N, N), if given, receives the Q blocks (no autograd through it)."""
     b, D = m.shape
     E, N = beta.shape
     nu = X[None] - m[:, None]                                                 # (b, N, D)
@@ -119,7 +125,10 @@ def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma):
             w = log_k[:, c] + 0.5 * ((zc @ T) * zc).sum(-1)                    # (b, N)
             left = torch.cat([zaT, u[..., None], torch.ones_like(u[..., None])], -1)
             right = torch.cat([zc, torch.ones_like(w[..., None]), w[..., None]], -1)
-            Q = torch.bmm(left, right.mT).exp_()                               # (b, N, N) Q_ac
+            if buffer is None:
+                Q = torch.bmm(left, right.mT).exp_()                           # (b, N, N) Q_ac
+            else:
+                Q = torch.bmm(left, right.mT, out=buffer[:b]).exp_()
             weighted = Q.reshape(b, N * N) @ W[a, c]                           # (b,) sum Q o W
             value = weighted - M[:, a] * M[:, c] + (sf2[a] if a == c else 0.0)
             S[:, a, c] = value
