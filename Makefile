@@ -29,6 +29,7 @@ bench: $(BIN)/.installed
 	$(BIN)/python -m pip install -r requirements-bench.txt
 	$(BIN)/python benchmarks/mll_step.py
 	$(BIN)/python benchmarks/predict_mean.py
+	$(BIN)/python benchmarks/moment_matching.py
 
 ## make jupyter: open the chapters in JupyterLab
 jupyter: $(BIN)/.installed
