@@ -17,7 +17,7 @@ no gradient is needed (under ``torch.no_grad()`` or with nothing requiring grad)
 ``predict`` builds a differentiable graph.
 
 Thesis: Section 3.3 (Eqs. 3.3.11-3.3.17), Section 4.2, Section 5.4 (Eq. 5.4.1), Section 5.6.
-Chapter: book/03_gaussian_processes.ipynb.
+Chapters: book/03_3_gaussian_processes.ipynb, book/05_6_gp_dynamics_on_states.ipynb.
 """
 from __future__ import annotations
 
@@ -99,8 +99,9 @@ class GP(nn.Module):
         self.noise_bound = float(noise_bound)
         self.mean = mean
         self._data_version = 0
-        self._cache = None
-        self._mean_cache = None
+        self._cache = None          # (key, L, alpha), see _factor
+        self._mean_cache = None     # (key, features, alpha), see predict_mean
+        self._mm_cache = None       # (key, beta, weights), filled by moment_matching
         x, y = self._check_data(train_x, train_y, dtype, getattr(train_x, "device", None))
         E, D = y.shape[-1], x.shape[-1]
         self.register_buffer("train_x", x)

@@ -34,7 +34,7 @@ from .gp import GP, IdentityMean
 def _cached_terms(gp: GP):
     """beta (E, N) and the pair weights W (E, E, N * N), cached per data / hyperparameters."""
     key = gp._cache_key()
-    cache = getattr(gp, "_mm_cache", None)
+    cache = gp._mm_cache
     if cache is None or cache[0] != key:
         with torch.no_grad():
             L, beta = gp._factor()
