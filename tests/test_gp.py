@@ -201,7 +201,7 @@ def test_noise_free_posterior_interpolates():
 @pytest.mark.parametrize("make, match", [
     (lambda x, y: GP(x, y[:-1]), "N=10 points but train_y has N=9"),
     (lambda x, y: GP(x[:, 0], y), "train_x must have 2 dimensions"),
-    (lambda x, y: GP(torch.where(x > 1, float("nan"), x), y), "train_x contains NaN"),
+    (lambda x, y: GP(torch.cat([x[:-1], torch.full((1, 2), float("nan"))]), y), "train_x contains NaN"),
     (lambda x, y: GP(x, y * float("inf")), "train_y contains NaN or inf"),
     (lambda x, y: GP(x, y, lengthscale=-1.0), "lengthscale must be positive"),
     (lambda x, y: GP(x, y, outputscale=torch.tensor([1.0, 0.0])), "outputscale must be positive"),
