@@ -176,3 +176,22 @@ def test_dynamics_checkers_accept_the_library_and_explain_mistakes():
     with pytest.raises(AssertionError, match="shape"):
         check_mean_propagation(lambda p, s0, a: mean_propagation(Wrap(p), s0, a).transpose(0, 1))
 
+
+
+def test_mm_checker_accepts_the_library_and_explains_mistakes():
+    import torch
+
+    from lgp_minimal.exercises import check_mm_mean
+
+    def closed(X, beta, l, sf2, m, S, lam=lambda l: l**2, det=True):
+        Lam = torch.diag(lam(l))
+        nu = X - m
+        quad = (nu * torch.linalg.solve(S + Lam, nu.T).T).sum(-1)
+        scale = torch.det(S @ torch.linalg.inv(Lam) + torch.eye(len(m), dtype=X.dtype)) ** -0.5 if det else 1.0
+        return sf2 * scale * (beta * torch.exp(-0.5 * quad)).sum()
+
+    check_mm_mean(closed)
+    with pytest.raises(AssertionError, match=r"diag\(l\) instead"):
+        check_mm_mean(lambda *a: closed(*a, lam=lambda l: l))
+    with pytest.raises(AssertionError, match="factor"):
+        check_mm_mean(lambda *a: closed(*a, det=False))
