@@ -53,6 +53,7 @@ class Budget:
     cem_candidates: int          # J
     cem_elites: int              # K
     control_steps: int           # MPC steps in the real environment (Table 5.4: 100)
+    mm_planning_evidence: int    # GP evidence when CEM plans through moment matching (Section 4.6.2)
     # Repetitions
     seeds: tuple[int, ...]
 
@@ -75,6 +76,7 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
         joint_batch_size=64,
         cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
+        mm_planning_evidence=100,
         seeds=(0,),
     ),
     "cpu": Budget(
@@ -86,6 +88,7 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=100, joint_transitions=30, joint_epochs=150, gp_evidence=1000,
         joint_batch_size=256,
         cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,
+        mm_planning_evidence=200,
         seeds=(1, 2, 3),
     ),
     "full": Budget(
@@ -97,7 +100,7 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=500, joint_transitions=30, joint_epochs=3000, gp_evidence=2000,
         joint_batch_size=512,
         cem_horizon=20, cem_iterations=10, cem_candidates=10000, cem_elites=100,
-        control_steps=100,
+        control_steps=100, mm_planning_evidence=1000,
         seeds=(1, 2, 3, 4, 5),
     ),
 }

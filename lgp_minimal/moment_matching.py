@@ -47,14 +47,18 @@ def _cached_terms(gp: GP):
     return cache[1], cache[2]
 
 
+BLOCK_ELEMENTS = 2**23          # N x N entries per chunk of inputs: 64 MB of float64
+
+
 def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool = False,
-                    chunk: int = 8) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    chunk: int | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Exact predictive moments of f(x) for x ~ N(mean (B, D), cov (B, D, D)).
 
     Returns mean (B, E), covariance (B, E, E) of the latent f (plus sigma_n^2 on the diagonal
     with ``noise=True``), and the input-output covariance cov[x, f(x)] (B, D, E).
     Differentiable in ``mean`` and ``cov`` (the GP's hyperparameters are held fixed).
-    ``chunk`` inputs share one batched matmul (memory about chunk x E(E+1)/2 x N^2 x 8 bytes).
+    ``chunk`` inputs share one batched matmul of chunk x N x N entries (default: as many as fit
+    in 2^23 entries, i.e. 8 at N = 1000 and 200 at N = 200).
     """
     if gp.mean is not None and not isinstance(gp.mean, IdentityMean):
         raise NotImplementedError("moment_matching supports a zero mean or IdentityMean only")
@@ -67,6 +71,7 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
                          f"and {tuple(cov.shape)}")
     if not (torch.isfinite(mean).all() and torch.isfinite(cov).all()):
         raise ValueError("mean and cov must be finite")
+    chunk = chunk or max(1, BLOCK_ELEMENTS // (N * N))
     beta, W = _cached_terms(gp)
     with torch.no_grad():
         ls2 = gp.lengthscale.detach().square()                                # (E, D) Lambda

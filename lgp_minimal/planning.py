@@ -1,0 +1,73 @@
+"""Planning with the cross-entropy method (Section 4.7.2, Algorithm 1), and rewards under a belief.
+
+``cem`` follows Algorithm 1 line by line, batched over the J candidates: sample J action sequences
+from a diagonal Gaussian (starting at N(0, I), clipped to the action bounds), score them with the
+objective, refit mean and variance to the K best (Eq. 4.7.5), repeat I times, return the mean.
+
+``expected_saturating_reward`` is the closed-form expectation of PILCO's saturating reward
+exp(-1/2 (s - s*)^T W (s - s*)) under a Gaussian state belief, which makes the expected return of
+a moment-matched rollout (Section 4.6.2) an exact objective for CEM.
+
+Thesis: Sections 4.7.2, 4.7.3, Algorithm 1; Deisenroth and Rasmussen (2011) for the reward.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+
+
+def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_dim: int,
+        action_bounds: tuple[float, float], iterations: int, candidates: int, elites: int,
+        seed: int | None = None, history: list | None = None) -> torch.Tensor:
+    """Algorithm 1: the cross-entropy method over action sequences.
+
+    Args:
+        objective: maps candidate sequences (J, H, A) to their returns (J,) (higher is better).
+        horizon: H. action_dim: A. action_bounds: (low, high), candidates are clipped to it.
+        iterations: I. candidates: J. elites: K <= J. seed: for the candidate samples.
+        history: if a list is given, the mean return of the elites is appended per iteration.
+    Returns:
+        the final mean action sequence (H, A).
+    """
+    if not (1 <= elites <= candidates) or iterations < 1 or horizon < 1:
+        raise ValueError(f"need 1 <= elites <= candidates and iterations, horizon >= 1; got "
+                         f"elites={elites}, candidates={candidates}, iterations={iterations}, "
+                         f"horizon={horizon}")
+    low, high = action_bounds
+    if not low < high:
+        raise ValueError(f"action_bounds must be (low, high) with low < high, got {action_bounds}")
+    g = torch.Generator().manual_seed(seed) if seed is not None else None
+    # line 1: f_0 = N(0, I)
+    mean = torch.zeros(horizon, action_dim, dtype=torch.float64)
+    std = torch.ones(horizon, action_dim, dtype=torch.float64)
+    for _ in range(iterations):                                             # line 2
+        # line 3: J candidates from f_{i-1}, clipped to the action bounds
+        noise = torch.randn(candidates, horizon, action_dim, generator=g, dtype=torch.float64)
+        actions = (mean + std * noise).clamp(low, high)                     # (J, H, A)
+        returns = torch.as_tensor(objective(actions), dtype=torch.float64)  # line 4, (J,)
+        if returns.shape != (candidates,):
+            raise ValueError(f"objective must return ({candidates},) returns, got {tuple(returns.shape)}")
+        best = torch.topk(torch.nan_to_num(returns, nan=-torch.inf), elites).indices  # line 5
+        top = actions[best]                                                 # (K, H, A)
+        # line 6, Eq. (4.7.5): refit mean and variance to the K best
+        mean = top.mean(0)
+        std = top.std(0, unbiased=False)
+        if history is not None:
+            history.append(returns[best].mean().item())
+    return mean                                                             # line 9
+
+
+def expected_saturating_reward(mean: torch.Tensor, cov: torch.Tensor, target: torch.Tensor,
+                               weight: torch.Tensor) -> torch.Tensor:
+    """E[exp(-1/2 (s - s*)^T W (s - s*))] for s ~ N(mean (..., S), cov (..., S, S)).
+
+    = |I + cov W|^(-1/2) exp(-1/2 (m - s*)^T W (I + cov W)^-1 (m - s*)), with W (S, S) symmetric
+    positive semi-definite; equals the reward at the mean when cov = 0.
+    """
+    S = mean.shape[-1]
+    eye = torch.eye(S, dtype=mean.dtype)
+    A = eye + cov @ weight                                                  # (..., S, S)
+    d = (mean - target).unsqueeze(-1)                                       # (..., S, 1)
+    inner = (d.mT @ weight @ torch.linalg.solve(A, d)).squeeze(-1).squeeze(-1)
+    return torch.exp(-0.5 * inner) / torch.sqrt(torch.linalg.det(A))
