@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .book import REPO_ROOT, build_book
 from .budget import BUDGETS
-from .exercises import generate_exercises
+from .exercise_generation import generate_exercises
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.envs import angle_normalize, cartpole_reward, pendulum_reward
+from lgp_minimal.envs import cartpole_reward, pendulum_reward
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
