@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from .kernels import rbf
+from .kernels import log_rbf_features, rbf
 from .linalg import sample_mvn
 from .mll import ExactMLL, mll_forward
 from .priors import gamma_log_prob
@@ -268,18 +268,13 @@ class GP(nn.Module):
         if self._mean_cache is None or self._mean_cache[0] != key:
             _, alpha = self._factor()
             with torch.no_grad():
-                z = self.train_x / self.lengthscale.unsqueeze(-2)                # (E, N, D)
-                h = -0.5 * z.square().sum(-1, keepdim=True)                      # (E, N, 1)
-                # log k(x_*, x_n) = [z_*, 1, h_*] . [z_n, h_n + log sigma_f^2, 1], as in kernels.rbf
-                features = torch.cat([z, h + torch.log(self.outputscale)[:, None, None],
-                                      torch.ones_like(h)], -1)                   # (E, N, D + 2)
-            self._mean_cache = (key, features.to(dtype).mT.contiguous(), alpha.to(dtype).unsqueeze(-1))
+                features = log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
+            self._mean_cache = (key, features.to(dtype).mT.contiguous(),  # (E, D + 2, N)
+                                alpha.to(dtype).unsqueeze(-1))
         _, train_features, alpha = self._mean_cache
         with torch.no_grad():
             x = test_x.to(dtype)
-            z = x / self.lengthscale.to(dtype).unsqueeze(-2)                     # (E, M, D)
-            h = -0.5 * z.square().sum(-1, keepdim=True)
-            query = torch.cat([z, torch.ones_like(h), h], -1)                    # (E, M, D + 2)
+            query = log_rbf_features(x, self.lengthscale.to(dtype))              # (E, M, D + 2)
             K = torch.bmm(query, train_features).exp_()                          # (E, M, N)
             mean = torch.bmm(K, alpha).squeeze(-1).mT                            # (M, E)
             return (self.prior_mean(x) + mean).to(self.train_x.dtype)

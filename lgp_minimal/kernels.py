@@ -8,6 +8,23 @@ from __future__ import annotations
 import torch
 
 
+def log_rbf_features(x: torch.Tensor, lengthscale: torch.Tensor,
+                     outputscale: torch.Tensor | None = None) -> torch.Tensor:
+    """Features whose products are the log RBF kernel: log k(x_i, x'_j) = a_i . b_j.
+
+    With z = x / l: log k_ij = log sigma_f^2 - |z_i|^2 / 2 - |z'_j|^2 / 2 + z_i . z'_j, so
+    a_i = [z_i, log sigma_f^2 - |z_i|^2 / 2, 1] (``outputscale`` given, the left side) and
+    b_j = [z'_j, 1, -|z'_j|^2 / 2] (``outputscale`` None, the right side).
+    x: (..., N, D), lengthscale (..., D), outputscale (...) -> (..., N, D + 2). No checks.
+    """
+    z = x / lengthscale.unsqueeze(-2)                                     # (..., N, D)
+    h = -0.5 * z.square().sum(-1, keepdim=True)                           # (..., N, 1)
+    one = torch.ones_like(h)
+    if outputscale is None:
+        return torch.cat([z, one, h], -1)
+    return torch.cat([z, h + torch.log(outputscale)[..., None, None], one], -1)
+
+
 def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
         outputscale: torch.Tensor) -> torch.Tensor:
     """RBF-ARD kernel matrix, Eq. (3.3.12).
@@ -40,17 +57,10 @@ def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
         raise ValueError("lengthscale must be positive (got a value <= 0 or NaN)")
     if not bool((outputscale > 0).all()):
         raise ValueError("outputscale (sigma_f^2) must be positive (got a value <= 0 or NaN)")
-    # Eq. (3.3.12) as one matmul and one exp: with z = x / l,
-    # log k_ij = log sigma_f^2 - |z_i|^2 / 2 - |z_j|^2 / 2 + z_i . z_j
-    #          = [z_i, log sigma_f^2 - |z_i|^2 / 2, 1] . [z_j, 1, -|z_j|^2 / 2]
+    # Eq. (3.3.12) as one matmul of log-kernel features and one exp
     same = x2 is x1
-    z1 = x1 / lengthscale.unsqueeze(-2)                                   # (..., N, D)
-    z2 = z1 if same else x2 / lengthscale.unsqueeze(-2)                   # (..., M, D)
-    h1 = -0.5 * z1.square().sum(-1, keepdim=True)                         # (..., N, 1)
-    h2 = h1 if same else -0.5 * z2.square().sum(-1, keepdim=True)         # (..., M, 1)
-    log_sf2 = torch.log(outputscale)[..., None, None].expand(h1.shape)
-    a1 = torch.cat([z1, h1 + log_sf2, torch.ones_like(h1)], -1)           # (..., N, D + 2)
-    a2 = torch.cat([z2, torch.ones_like(h2), h2], -1)                     # (..., M, D + 2)
+    a1 = log_rbf_features(x1, lengthscale, outputscale)                  # (..., N, D + 2)
+    a2 = log_rbf_features(x2, lengthscale)                               # (..., M, D + 2)
     K = torch.matmul(a1, a2.mT).exp_()                                    # (..., N, M)
     if same:                                     # k(x, x) = sigma_f^2 exactly, not up to rounding
         diag = outputscale[..., None].expand(K.shape[:-1])

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .propagation import mean_propagation
+
 
 def image_squared_error(predicted, target) -> np.ndarray:
     """Sum of squared pixel differences per image: (B, ...) x (B, ...) -> (B,). Values in [0, 1]."""
@@ -33,8 +35,6 @@ def multistep_errors(model, states, actions, horizon: int, render=None) -> dict[
         with ``render``: ``image_rmse`` (horizon,) (root mean over pixels and rollouts, frames in
         [0, 1]) and ``image_sse`` (horizon,) (sum over pixels, mean over rollouts).
     """
-    from .propagation import mean_propagation
-
     states, actions = np.asarray(states), np.asarray(actions)
     if not 1 <= horizon <= actions.shape[1]:
         raise ValueError(f"horizon must be in 1..{actions.shape[1]}, got {horizon}")
