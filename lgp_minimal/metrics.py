@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVR
 
 from .propagation import mean_propagation
 
@@ -18,6 +20,49 @@ def image_squared_error(predicted, target) -> np.ndarray:
     if predicted.shape != target.shape:
         raise ValueError(f"predicted {predicted.shape} and target {target.shape} differ in shape")
     return ((predicted - target) ** 2).reshape(len(predicted), -1).sum(-1)
+
+
+def reconstruction_error(reconstructions, observations) -> float:
+    """Image-space MSE of Section 5.3 as in Tables 5.1 and 5.2: the squared error summed over the
+    6 x 64 x 64 values of an observation, averaged over observations.
+
+    (A per-pixel mean would be 24576 times smaller; the thesis's values of about 22 for Pendulum
+    and 4-6 for CartPole are on this per-observation scale.)
+    """
+    return float(image_squared_error(reconstructions, observations).mean())
+
+
+def svr_regression_error(train_latents, train_states, test_latents, test_states,
+                         max_train: int | None = 3000, seed: int = 0) -> float:
+    """How well the true states can be read off the latents (Section 5.3).
+
+    One RBF support-vector regressor per state dimension (scikit-learn's defaults: C = 1,
+    epsilon = 0.1, gamma = "scale"), fitted on standardised train latents and evaluated on the test
+    latents; returns the RMSE over test points and state dimensions, on the raw state encoding
+    ((cos, sin, thdot) for Pendulum, (x, xdot, cos, sin, thdot) for CartPole, not normalised).
+    Latents are standardised with the train statistics because learned latent spaces differ in
+    scale from run to run and the kernel's width should not depend on that.
+
+    ``max_train`` caps the training points (a random subset; SVR costs O(N^2)); None uses all.
+    """
+    Z, S = np.asarray(train_latents, np.float64), np.asarray(train_states, np.float64)
+    Zt, St = np.asarray(test_latents, np.float64), np.asarray(test_states, np.float64)
+    for name, a in (("train_latents", Z), ("train_states", S), ("test_latents", Zt),
+                    ("test_states", St)):
+        if a.ndim != 2:
+            raise ValueError(f"{name} must be 2-D (points, dimensions), got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contain NaN or inf")
+    if len(Z) != len(S) or len(Zt) != len(St) or Z.shape[1] != Zt.shape[1] or S.shape[1] != St.shape[1]:
+        raise ValueError(f"shapes do not match: train latents {Z.shape}, states {S.shape}; "
+                         f"test latents {Zt.shape}, states {St.shape}")
+    if max_train is not None and len(Z) > max_train:
+        keep = np.random.default_rng(seed).choice(len(Z), max_train, replace=False)
+        Z, S = Z[keep], S[keep]
+    scaler = StandardScaler().fit(Z)
+    Z, Zt = scaler.transform(Z), scaler.transform(Zt)
+    pred = np.stack([SVR(kernel="rbf").fit(Z, S[:, d]).predict(Zt) for d in range(S.shape[1])], 1)
+    return float(np.sqrt(((pred - St) ** 2).mean()))
 
 
 def multistep_errors(model, states, actions, horizon: int, render=None) -> dict[str, np.ndarray]:

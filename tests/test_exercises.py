@@ -195,3 +195,28 @@ def test_mm_checker_accepts_the_library_and_explains_mistakes():
         check_mm_mean(lambda *a: closed(*a, lam=lambda l: l))
     with pytest.raises(AssertionError, match="factor"):
         check_mm_mean(lambda *a: closed(*a, det=False))
+
+
+def test_vae_checkers_accept_the_library_and_explain_mistakes():
+    import torch.nn.functional as F
+
+    from lgp_minimal.autoencoders import gaussian_kl
+    from lgp_minimal.exercises import check_reparametrize, check_vae_loss
+
+    check_reparametrize(lambda m, lv, eps: m + torch.exp(0.5 * lv) * eps)
+    with pytest.raises(AssertionError, match="variance exp\\(logvar\\)"):
+        check_reparametrize(lambda m, lv, eps: m + torch.exp(lv) * eps)
+    with pytest.raises(AssertionError, match="no gradient"):
+        check_reparametrize(lambda m, lv, eps: (m + torch.exp(0.5 * lv) * eps).detach())
+
+    def loss(obs, dec, m, lv, eps, beta, kl_sign=1.0, reduce="sum"):
+        z = m + torch.exp(0.5 * lv) * eps
+        rec = F.binary_cross_entropy(dec(z), obs, reduction="none").flatten(1)
+        rec = rec.sum(-1) if reduce == "sum" else rec.mean(-1)
+        return rec + kl_sign * beta * gaussian_kl(m, lv)
+
+    check_vae_loss(loss)
+    with pytest.raises(AssertionError, match="wrong sign"):
+        check_vae_loss(lambda *a: loss(*a, kl_sign=-1.0))
+    with pytest.raises(AssertionError, match="averaged over pixels"):
+        check_vae_loss(lambda *a: loss(*a, reduce="mean"))

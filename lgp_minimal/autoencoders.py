@@ -1,0 +1,229 @@
+"""Autoencoders, VAEs and beta-VAEs (Sections 3.2.6-3.2.8) and their training (Section 5.5).
+
+Per observation o (6 x 64 x 64 values in [0, 1]) and latent size J:
+
+- AE: z = mu(o) (no sampling), loss = BCE(o, dec(z)) summed over pixels (Eq. 3.2.5).
+- VAE / beta-VAE: z = mu + sigma * eps, eps ~ N(0, I) (the reparametrisation trick of Eq. 3.2.17),
+  loss = BCE(o, dec(z)) + beta * KL(q(z | o) || N(0, I)), the negative of Eq. (3.2.18) with the
+  Bernoulli likelihood log p(o | z) = -BCE and one sample (L = 1). The KL is the closed form
+  KL = -1/2 sum_j (1 + log sigma_j^2 - mu_j^2 - sigma_j^2), the first term of Eq. (3.2.17)
+  negated. beta = 1 is the VAE; beta = 0 keeps the sampling but drops the prior.
+
+Losses are sums over pixels (and latent dimensions) per observation, averaged over a batch.
+
+``train_autoencoder`` runs Adam over shuffled minibatches, evaluates the validation loss after
+every epoch (with a fixed noise sample so epochs compare fairly), keeps the best epoch's weights
+(model selection on validation data, Section 5.5), shows a progress bar, and writes a checkpoint
+after every epoch from which an interrupted run resumes exactly (weights, Adam state, the shuffling
+and sampling generator, history).
+"""
+from __future__ import annotations
+
+import copy
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm.auto import tqdm
+
+from .nets import Decoder, Encoder, check_observations
+
+
+def reparametrize(mean: torch.Tensor, logvar: torch.Tensor, generator=None) -> torch.Tensor:
+    """z = mean + exp(logvar / 2) * eps with eps ~ N(0, I) (Eq. 3.2.17); gradients reach both."""
+    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+    return mean + torch.exp(0.5 * logvar) * eps
+
+
+def gaussian_kl(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """KL(N(mean, diag exp(logvar)) || N(0, I)) per row: (B, J) -> (B,)."""
+    return -0.5 * (1 + logvar - mean ** 2 - logvar.exp()).sum(-1)
+
+
+def bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy of Eq. (3.2.5) summed over pixels: (B, ...) -> (B,).
+
+    Takes the decoder's pre-sigmoid logits (``Decoder.logits``) for numerical stability.
+    """
+    return F.binary_cross_entropy_with_logits(logits, target, reduction="none").flatten(1).sum(-1)
+
+
+class Autoencoder(nn.Module):
+    """Encoder and decoder of ``nets`` with one of the objectives above.
+
+    Args:
+        latent_dim: 3 for Pendulum, 5 for CartPole (Section 5.5).
+        variational: False for the AE (deterministic encoder, z = mu).
+        beta: weight of the KL term (Eq. 3.2.18); ignored for the AE.
+        width: channel scale of the networks (32 = the thesis's).
+    """
+
+    def __init__(self, latent_dim: int, variational: bool = True, beta: float = 1.0, width: int = 32):
+        super().__init__()
+        if not (np.isfinite(beta) and beta >= 0):
+            raise ValueError(f"beta must be a finite number >= 0 (1 = VAE), got {beta!r}")
+        self.variational, self.beta = bool(variational), float(beta)
+        self.encoder = Encoder(latent_dim, probabilistic=self.variational, width=width)
+        self.decoder = Decoder(latent_dim, width=width)
+
+    @property
+    def name(self) -> str:
+        if not self.variational:
+            return "AE"
+        return "VAE" if self.beta == 1.0 else f"beta-VAE, beta={self.beta:g}"
+
+    def encode(self, obs: torch.Tensor) -> torch.Tensor:
+        """The latent state of each observation: the encoder's mean (B, J)."""
+        out = self.encoder(obs)
+        return out[0] if self.variational else out
+
+    def reconstruct(self, obs: torch.Tensor) -> torch.Tensor:
+        """dec(mu(o)) in [0, 1], (B, 6, 64, 64)."""
+        return self.decoder(self.encode(obs))
+
+    def losses(self, obs: torch.Tensor, generator=None) -> dict[str, torch.Tensor]:
+        """Per-observation terms (B,): ``reconstruction`` (BCE), ``kl`` and ``loss``."""
+        obs = check_observations(obs)
+        if self.variational:
+            mean, logvar = self.encoder(obs)
+            z = reparametrize(mean, logvar, generator)
+            kl = gaussian_kl(mean, logvar)
+        else:
+            z = self.encoder(obs)
+            kl = torch.zeros(len(obs), dtype=obs.dtype)
+        rec = bce(self.decoder.logits(z), obs)
+        beta = self.beta if self.variational else 0.0
+        return {"reconstruction": rec, "kl": kl, "loss": rec + beta * kl}
+
+
+def _batched(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
+    with torch.no_grad():
+        return torch.cat([fn(obs[i:i + batch_size]) for i in range(0, len(obs), batch_size)])
+
+
+def encode(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
+    """Latent means of many observations (N, 6, 64, 64) -> (N, J) numpy, in batches, no grad."""
+    model.eval()
+    return _batched(model.encode, torch.as_tensor(obs), batch_size).numpy()
+
+
+def reconstruct(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
+    """Reconstructions dec(mu(o)) of many observations, (N, 6, 64, 64) numpy."""
+    model.eval()
+    return _batched(model.reconstruct, torch.as_tensor(obs), batch_size).numpy()
+
+
+def evaluate_loss(model: Autoencoder, obs, batch_size: int = 256, seed: int = 0) -> dict[str, float]:
+    """Mean loss terms over ``obs`` with a fixed noise seed (comparable between epochs)."""
+    model.eval()
+    obs = torch.as_tensor(obs)
+    g = torch.Generator().manual_seed(seed)
+    sums = {"loss": 0.0, "reconstruction": 0.0, "kl": 0.0}
+    with torch.no_grad():
+        for i in range(0, len(obs), batch_size):
+            for k, v in model.losses(obs[i:i + batch_size], g).items():
+                sums[k] += float(v.sum())
+    return {k: v / len(obs) for k, v in sums.items()}
+
+
+def _check_training_args(train_obs, val_obs, epochs, batch_size, lr):
+    if not (isinstance(epochs, int) and epochs >= 1):
+        raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+    if not (isinstance(batch_size, int) and batch_size >= 1):
+        raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+    if not (np.isfinite(lr) and lr > 0):
+        raise ValueError(f"lr must be a positive number, got {lr!r}")
+    train_obs = check_observations(torch.as_tensor(train_obs, dtype=torch.float32), "train_obs")
+    val_obs = check_observations(torch.as_tensor(val_obs, dtype=torch.float32), "val_obs")
+    if len(train_obs) == 0 or len(val_obs) == 0:
+        raise ValueError("train_obs and val_obs must each hold at least one observation")
+    return train_obs, val_obs
+
+
+def _save_atomic(obj, path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, batch_size: int,
+                      lr: float = 1e-3, seed: int = 0, checkpoint: str | Path | None = None,
+                      snapshot_epochs=(), progress: bool = True) -> dict:
+    """Train ``model`` in place with Adam; at the end it holds the best validation epoch's weights.
+
+    Args:
+        train_obs, val_obs: (N, 6, 64, 64) float observations in [0, 1].
+        epochs, batch_size, lr: Section 5.5 uses 2000, 1024, 1e-3.
+        seed: seeds the minibatch order and the reparametrisation noise.
+        checkpoint: file written after every epoch; if it exists, training resumes from it (a run
+            that was complete returns at once). Delete it to retrain.
+        snapshot_epochs: epochs (1-based) after which the encoder's weights are kept, e.g. for
+            plotting the latent space during training (Figs. 5.4, 5.5).
+    Returns:
+        history: per-epoch ``train_loss``, ``train_reconstruction``, ``train_kl``, ``val_loss``,
+        ``val_reconstruction``, ``epoch_time_s``; ``best_epoch`` (1-based), ``best_val_loss``,
+        ``snapshots`` {epoch: encoder state dict}.
+    """
+    train_obs, val_obs = _check_training_args(train_obs, val_obs, epochs, batch_size, lr)
+    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+    generator = torch.Generator().manual_seed(seed)
+    keys = ("train_loss", "train_reconstruction", "train_kl", "val_loss", "val_reconstruction",
+            "epoch_time_s")
+    state = {"epoch": 0, "history": {k: [] for k in keys}, "best_val_loss": float("inf"),
+             "best_epoch": 0, "best_model": copy.deepcopy(model.state_dict()), "snapshots": {}}
+    path = Path(checkpoint) if checkpoint is not None else None
+    if path is not None and path.exists():
+        saved = torch.load(path, weights_only=False)
+        if saved.get("seed") != seed or saved.get("batch_size") != batch_size or saved.get("lr") != lr:
+            raise ValueError(f"checkpoint {path} was written with other settings "
+                             f"(seed/batch_size/lr); delete it or pass another checkpoint path")
+        model.load_state_dict(saved["model"])
+        optimizer.load_state_dict(saved["optimizer"])
+        generator.set_state(saved["generator"])
+        state = {k: saved[k] for k in state}
+    bar = tqdm(range(state["epoch"], epochs), desc=f"{model.name}", disable=not progress,
+               initial=state["epoch"], total=epochs, leave=False)
+    for epoch in bar:
+        t0 = time.perf_counter()
+        model.train()
+        sums = np.zeros(3)
+        for idx in torch.randperm(len(train_obs), generator=generator).split(batch_size):
+            terms = model.losses(train_obs[idx], generator)
+            loss = terms["loss"].mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            sums += [float(terms[k].detach().sum()) for k in ("loss", "reconstruction", "kl")]
+        val = evaluate_loss(model, val_obs, seed=seed)
+        h = state["history"]
+        for k, v in zip(keys[:3], sums / len(train_obs)):
+            h[k].append(float(v))
+        h["val_loss"].append(val["loss"])
+        h["val_reconstruction"].append(val["reconstruction"])
+        if not np.isfinite(val["loss"]):
+            raise FloatingPointError(f"validation loss is {val['loss']} after epoch {epoch + 1}; "
+                                     "lower lr or check the observations")
+        if val["loss"] < state["best_val_loss"]:
+            state.update(best_val_loss=val["loss"], best_epoch=epoch + 1,
+                         best_model=copy.deepcopy(model.state_dict()))
+        if epoch + 1 in snapshot_epochs:
+            state["snapshots"][epoch + 1] = copy.deepcopy(model.encoder.state_dict())
+        h["epoch_time_s"].append(time.perf_counter() - t0)
+        state["epoch"] = epoch + 1
+        bar.set_postfix(train=f"{h['train_loss'][-1]:.1f}", val=f"{val['loss']:.1f}",
+                        best=state["best_epoch"])
+        if path is not None:
+            _save_atomic({**state, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                          "generator": generator.get_state(), "seed": seed,
+                          "batch_size": batch_size, "lr": lr}, path)
+    model.load_state_dict(state["best_model"])
+    model.eval()
+    history = {k: np.asarray(v) for k, v in state["history"].items()}
+    history.update(best_epoch=state["best_epoch"], best_val_loss=state["best_val_loss"],
+                   snapshots=state["snapshots"])
+    return history
