@@ -20,7 +20,6 @@ and sampling generator, history).
 from __future__ import annotations
 
 import copy
-import os
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
+from .checkpoint import load_checkpoint, save_checkpoint
 from .nets import Decoder, Encoder, check_observations
 
 
@@ -144,13 +144,6 @@ def _check_training_args(train_obs, val_obs, epochs, batch_size, lr):
     return train_obs, val_obs
 
 
-def _save_atomic(obj, path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
 def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, batch_size: int,
                       lr: float = 1e-3, seed: int = 0, checkpoint: str | Path | None = None,
                       snapshot_epochs=(), progress: bool = True) -> dict:
@@ -178,10 +171,7 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
              "best_epoch": 0, "best_model": copy.deepcopy(model.state_dict()), "snapshots": {}}
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
-        saved = torch.load(path, weights_only=False)
-        if saved.get("seed") != seed or saved.get("batch_size") != batch_size or saved.get("lr") != lr:
-            raise ValueError(f"checkpoint {path} was written with other settings "
-                             f"(seed/batch_size/lr); delete it or pass another checkpoint path")
+        saved = load_checkpoint(path, {"seed": seed, "batch_size": batch_size, "lr": lr})
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         generator.set_state(saved["generator"])
@@ -218,7 +208,7 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
         bar.set_postfix(train=f"{h['train_loss'][-1]:.1f}", val=f"{val['loss']:.1f}",
                         best=state["best_epoch"])
         if path is not None:
-            _save_atomic({**state, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            save_checkpoint({**state, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
                           "generator": generator.get_state(), "seed": seed,
                           "batch_size": batch_size, "lr": lr}, path)
     model.load_state_dict(state["best_model"])

@@ -29,6 +29,10 @@ class Budget:
     gp_grid_points: int          # test inputs on [0, 10] for the 1-D figures (thesis: step 0.01)
     gp_fit_iterations: int       # Adam steps for hyperparameter optimisation (Figs. 3.6, 3.7)
     gp_mll_grid: int             # lengthscales on which the MLL terms are plotted (Section 3.3.5)
+    # Chapter "Neural networks, autoencoders and VAEs" (Section 3.2): small demonstrations
+    nn_regression_epochs: int    # epochs of the regression example (Section 3.2.4)
+    nn_ae_rollouts: int          # Pendulum rollouts (x 30 steps) for the small AE / VAEs
+    nn_ae_epochs: int
     # Environments and data (Section 5.2)
     train_rollouts: int          # rollouts for representation learning (Section 5.5)
     val_rollouts: int
@@ -41,12 +45,15 @@ class Budget:
     # Representation learning (Section 5.5)
     ae_epochs: int
     ae_batch_size: int
+    ae_width: int                # channel scale of the networks of Fig. 5.3 (32 = the thesis's)
+    ae_seeds: tuple[int, ...]    # seeds per variant of Tables 5.1 / 5.2
     # Joint latent GP training (Section 5.7.2)
     joint_sequences: int
     joint_transitions: int       # transitions per sequence
     joint_epochs: int
     gp_evidence: int             # transitions in the GP evidence
     joint_batch_size: int
+    joint_seeds: tuple[int, ...]  # seeds of the joint model (the seed study of Figs. 5.22, 5.23)
     # Planning (Section 5.8, Algorithm 1)
     cem_horizon: int             # H
     cem_iterations: int          # I
@@ -70,11 +77,12 @@ BUDGETS: dict[str, Budget] = {
     "ci": Budget(
         name="ci",
         gp_grid_points=201, gp_fit_iterations=40, gp_mll_grid=25,
+        nn_regression_epochs=60, nn_ae_rollouts=6, nn_ae_epochs=2,
         train_rollouts=8, val_rollouts=4, test_rollouts=4, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=20,
-        ae_epochs=2, ae_batch_size=64,
+        ae_epochs=2, ae_batch_size=64, ae_width=4, ae_seeds=(0,),
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
-        joint_batch_size=64,
+        joint_batch_size=64, joint_seeds=(0,),
         cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
         mm_planning_evidence=100,
         seeds=(0,),
@@ -82,11 +90,12 @@ BUDGETS: dict[str, Budget] = {
     "cpu": Budget(
         name="cpu",
         gp_grid_points=1001, gp_fit_iterations=300, gp_mll_grid=120,
+        nn_regression_epochs=300, nn_ae_rollouts=30, nn_ae_epochs=25,
         train_rollouts=100, val_rollouts=20, test_rollouts=20, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=300,
-        ae_epochs=60, ae_batch_size=128,
+        ae_epochs=20, ae_batch_size=16, ae_width=8, ae_seeds=(1, 2),
         joint_sequences=100, joint_transitions=30, joint_epochs=150, gp_evidence=1000,
-        joint_batch_size=256,
+        joint_batch_size=256, joint_seeds=(1, 2),
         cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,
         mm_planning_evidence=200,
         seeds=(1, 2, 3),
@@ -94,11 +103,12 @@ BUDGETS: dict[str, Budget] = {
     "full": Budget(
         name="full",
         gp_grid_points=1001, gp_fit_iterations=500, gp_mll_grid=200,
+        nn_regression_epochs=300, nn_ae_rollouts=60, nn_ae_epochs=100,
         train_rollouts=100, val_rollouts=50, test_rollouts=50, rollout_length=75,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=500,
-        ae_epochs=2000, ae_batch_size=1024,
+        ae_epochs=2000, ae_batch_size=1024, ae_width=32, ae_seeds=(1, 2, 3),
         joint_sequences=500, joint_transitions=30, joint_epochs=3000, gp_evidence=2000,
-        joint_batch_size=512,
+        joint_batch_size=512, joint_seeds=(1, 2, 3, 4, 5, 6, 7, 8),
         cem_horizon=20, cem_iterations=10, cem_candidates=10000, cem_elites=100,
         control_steps=100, mm_planning_evidence=1000,
         seeds=(1, 2, 3, 4, 5),

@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from .gp import GP, IdentityMean
+from .nets import IMAGE_SHAPE
 
 OUTPUTSCALE_PRIOR = (1.0, 5.0)
 LENGTHSCALE_PRIOR = (2.0, 0.5)
@@ -131,3 +132,63 @@ class GPDynamics(nn.Module):
         """Root mean squared error of the predicted mean over points and state dimensions."""
         target = torch.as_tensor(next_states, dtype=torch.float64)
         return (self.predict_mean(states, actions) - target).square().mean().sqrt().item()
+
+
+class LatentGPDynamics(nn.Module):
+    """A latent GP dynamics model from images (Section 4.3, Fig. 4.2).
+
+    encoder: o_t (B, 6, 64, 64) -> s_t (B, J) (a ``nets.Encoder``; its mean when probabilistic);
+    gp_dynamics: the identity-mean ``GPDynamics`` on latent transitions (s_t, a_t) -> s_{t+1};
+    decoder: s_t -> o_t (a ``nets.Decoder``).
+
+    ``predict_mean`` makes it a model for ``propagation.mean_propagation`` and the planners, in
+    latent space; ``predict_observations`` is Fig. 4.2: encode one observation, propagate the
+    latent state through an action sequence, decode every predicted state.
+    """
+
+    def __init__(self, encoder: nn.Module, decoder: nn.Module, gp_dynamics: GPDynamics):
+        super().__init__()
+        if encoder.latent_dim != decoder.latent_dim or encoder.latent_dim != gp_dynamics.state_dim:
+            raise ValueError(f"latent sizes differ: encoder {encoder.latent_dim}, decoder "
+                             f"{decoder.latent_dim}, GP dynamics {gp_dynamics.state_dim}")
+        self.encoder, self.decoder, self.gp_dynamics = encoder, decoder, gp_dynamics
+
+    @property
+    def latent_dim(self) -> int:
+        return self.encoder.latent_dim
+
+    def _batched(self, fn, x, batch_size):
+        with torch.no_grad():
+            return torch.cat([fn(x[i:i + batch_size]) for i in range(0, len(x), batch_size)])
+
+    def encode(self, obs, batch_size: int = 256) -> torch.Tensor:
+        """Latent states (the encoder's mean) of observations (N, 6, 64, 64): (N, J), no grad."""
+        def mean(o):
+            out = self.encoder(o)
+            return out[0] if isinstance(out, tuple) else out
+        self.encoder.eval()
+        return self._batched(mean, torch.as_tensor(obs), batch_size)
+
+    def decode(self, states, batch_size: int = 256) -> torch.Tensor:
+        """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, J), no grad."""
+        self.decoder.eval()
+        states = torch.as_tensor(states).to(self.decoder.linear.weight.dtype)
+        return self._batched(self.decoder, states, batch_size)
+
+    def set_evidence(self, obs, actions, next_obs) -> None:
+        """Encode transitions (o_t, a_t, o_{t+1}) and make them the GP's evidence (Section 5.9:
+        new physics, same networks and hyperparameters)."""
+        self.gp_dynamics.set_data(self.encode(obs), actions, self.encode(next_obs))
+
+    def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
+        return self.gp_dynamics.predict_mean(states, actions, dtype=dtype)
+
+    def predict_observations(self, obs0, actions) -> tuple[torch.Tensor, torch.Tensor]:
+        """From observations o_0 (B, 6, 64, 64) and actions (B, H, A): the predicted latent
+        states s_1..s_H (B, H, J) and their decoded observations (B, H, 6, 64, 64)."""
+        from .propagation import mean_propagation
+
+        actions = torch.as_tensor(actions)
+        latents = mean_propagation(self, self.encode(obs0), actions)
+        B, H, J = latents.shape
+        return latents, self.decode(latents.reshape(B * H, J)).reshape(B, H, *IMAGE_SHAPE)

@@ -10,7 +10,8 @@ Exercise sets: Gaussian processes (Section 3.3): ``check_rbf``, ``check_posterio
 environments and data (Sections 5.1, 5.2): ``check_stack_frames``, ``check_cartpole_reward``;
 GP dynamics on states (Sections 4.2, 4.6.1): ``check_dynamics_mean``, ``check_mean_propagation``;
 sampling trajectories (Section 4.6.2): ``check_mm_mean``; neural networks and VAEs (Section 3.2.7):
-``check_reparametrize``, ``check_vae_loss``.
+``check_reparametrize``, ``check_vae_loss``; latent GP dynamics (Sections 4.4.2, 5.7.2):
+``check_sod_terms``, ``check_logistic_lr``.
 """
 from __future__ import annotations
 
@@ -22,41 +23,12 @@ import torch
 from .data import stack_frames
 from .envs import cartpole_reward
 from .exercise_generation import generate_exercises, make_exercise, strip_solutions
+from .exercise_compare import DT, _compare, _tensor
+from .exercises_latent import (check_logistic_lr, check_reparametrize, check_sod_terms,
+                               check_vae_loss)
 from .gp import GP
 from .kernels import rbf
 
-DT = torch.float64
-
-
-# ----- comparison helpers -------------------------------------------------------------------------
-def _tensor(name: str, value) -> torch.Tensor:
-    if not isinstance(value, torch.Tensor):
-        raise AssertionError(f"{name} should be a torch.Tensor, got {type(value).__name__}")
-    return value.to(DT)
-
-
-def _compare(what: str, got, expected: torch.Tensor, case: str, rtol=1e-6, atol=1e-8,
-             diagnoses: dict[str, torch.Tensor] | None = None) -> float:
-    """Raise an AssertionError that says what differs; return the max abs error otherwise."""
-    got = _tensor(what, got)
-    if got.shape != expected.shape:
-        raise AssertionError(f"{what} has shape {tuple(got.shape)}, expected {tuple(expected.shape)} "
-                             f"for {case}")
-    if not bool(torch.isfinite(got).all()):
-        raise AssertionError(f"{what} contains NaN or inf for {case}")
-    err = (got - expected).abs()
-    bad = err > atol + rtol * expected.abs()
-    if bool(bad.any()):
-        idx = tuple(int(i) for i in torch.nonzero(bad)[0])
-        where = f" at index {idx}" if idx else ""
-        msg = (f"{what} differs from the library for {case}{where}: got {got[idx].item():.6g}, "
-               f"expected {expected[idx].item():.6g} (max abs error {err.max().item():.3g})")
-        for explanation, variant in (diagnoses or {}).items():
-            if variant.shape == got.shape and torch.allclose(got, variant, rtol=rtol, atol=atol):
-                msg += f". It matches what you get if {explanation}"
-                break
-        raise AssertionError(msg)
-    return err.max().item()
 
 
 def _cases(seed: int, n_cases: int):
@@ -309,83 +281,7 @@ def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -
     print(f"check_mm_mean: correct on {n_cases} random Gaussian inputs")
 
 
-# ----- the VAE exercises ---------------------------------------------------------------------------
-def _compare_grads(what: str, got_loss, expected_loss, wrt: dict, case: str, rtol=1e-6, atol=1e-8):
-    """Compare d(sum of loss)/d(each tensor in wrt) for the student's and the library's loss."""
-    names = list(wrt)
-    if not (isinstance(got_loss, torch.Tensor) and got_loss.requires_grad):
-        raise AssertionError(f"{what} carries no gradient: compute it with torch operations on the "
-                             "inputs (no .detach(), .item() or numpy)")
-    g_got = torch.autograd.grad(got_loss.sum(), [wrt[n] for n in names], allow_unused=True)
-    g_exp = torch.autograd.grad(expected_loss.sum(), [wrt[n] for n in names], allow_unused=True)
-    for n, a, b in zip(names, g_got, g_exp):
-        if a is None:
-            raise AssertionError(f"the gradient of {what} does not reach {n}")
-        _compare(f"the gradient of {what} with respect to {n}", a, b, case, rtol=rtol, atol=atol)
-
-
-def check_reparametrize(student_reparametrize: Callable, n_cases: int = 10, seed: int = 8) -> None:
-    """Check ``student_reparametrize(mean (B, J), logvar (B, J), eps (B, J)) -> z (B, J)``, the
-    reparametrisation trick of Eq. (3.2.17), values and gradients."""
-    g = torch.Generator().manual_seed(seed)
-    for _ in range(n_cases):
-        B, J = (int(v) for v in torch.randint(1, 6, (2,), generator=g))
-        mean = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        logvar = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        eps = torch.randn(B, J, generator=g, dtype=DT)
-        expected = mean + torch.exp(0.5 * logvar) * eps
-        got = student_reparametrize(mean, logvar, eps.clone())
-        case = f"B={B}, J={J}"
-        with torch.no_grad():
-            diagnoses = {"the variance exp(logvar) scales eps instead of the standard deviation":
-                         mean + logvar.exp() * eps,
-                         "logvar is used as the standard deviation": mean + logvar * eps,
-                         "eps is drawn anew instead of using the eps passed in": expected + 1e9}
-        _compare("z", got.detach() if isinstance(got, torch.Tensor) else got, expected.detach(),
-                 case, diagnoses=diagnoses)
-        _compare_grads("z", got, expected, {"mean": mean, "logvar": logvar}, case)
-    print(f"check_reparametrize: values and gradients correct on {n_cases} random cases")
-
-
-def check_vae_loss(student_vae_loss: Callable, n_cases: int = 6, seed: int = 9) -> None:
-    """Check ``student_vae_loss(obs (B, 6, 64, 64), decoder, mean, logvar, eps, beta) -> (B,)``:
-    BCE(obs, decoder(z)) summed over pixels + beta * KL(q || N(0, I)), z = mean + sigma * eps
-    (Eqs. 3.2.17, 3.2.18), values and gradients (to mean, logvar and the decoder's weights)."""
-    from .autoencoders import bce, gaussian_kl
-    from .nets import Decoder
-
-    g = torch.Generator().manual_seed(seed)
-    for _ in range(n_cases):
-        B, J = int(torch.randint(1, 4, (1,), generator=g)), int(torch.randint(2, 6, (1,), generator=g))
-        beta = float([0.0, 0.1, 1.0, 10.0][int(torch.randint(0, 4, (1,), generator=g))])
-        torch.manual_seed(int(torch.randint(0, 10**6, (1,), generator=g)))
-        decoder = Decoder(J, width=4).double()
-        obs = torch.rand(B, 6, 64, 64, generator=g, dtype=DT)
-        mean = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        logvar = (0.5 * torch.randn(B, J, generator=g, dtype=DT)).requires_grad_()
-        eps = torch.randn(B, J, generator=g, dtype=DT)
-        z = mean + torch.exp(0.5 * logvar) * eps
-        rec, kl = bce(decoder.logits(z), obs), gaussian_kl(mean, logvar)
-        expected = rec + beta * kl
-        got = student_vae_loss(obs.clone(), decoder, mean, logvar, eps.clone(), beta)
-        case = f"B={B}, J={J}, beta={beta:g}"
-        with torch.no_grad():
-            diagnoses = {"the KL has the wrong sign": rec - beta * kl,
-                         "the KL misses its factor 1/2": rec + 2 * beta * kl,
-                         "beta multiplies the reconstruction instead of the KL": beta * rec + kl,
-                         "the BCE is averaged over pixels instead of summed": rec / obs[0].numel() + beta * kl,
-                         "z = mean is used (no sampling)": bce(decoder.logits(mean), obs) + beta * kl,
-                         "the ELBO is returned instead of the loss (the sign)": -expected}
-        _compare("the VAE loss", got.detach() if isinstance(got, torch.Tensor) else got,
-                 expected.detach(), case, rtol=1e-6, atol=1e-6, diagnoses=diagnoses)
-        weight = decoder.linear.weight
-        _compare_grads("the VAE loss", got, expected,
-                       {"mean": mean, "logvar": logvar, "the decoder's first weight": weight}, case,
-                       rtol=1e-5, atol=1e-6)
-    print(f"check_vae_loss: values and gradients correct on {n_cases} random cases")
-
-
 __all__ = ["check_rbf", "check_posterior", "check_mll", "check_stack_frames", "check_cartpole_reward",
            "check_dynamics_mean", "check_mean_propagation", "check_mm_mean",
-           "check_reparametrize", "check_vae_loss",
+           "check_reparametrize", "check_vae_loss", "check_sod_terms", "check_logistic_lr",
            "make_exercise", "generate_exercises", "strip_solutions"]

@@ -33,7 +33,7 @@ def reconstruction_error(reconstructions, observations) -> float:
 
 
 def svr_regression_error(train_latents, train_states, test_latents, test_states,
-                         max_train: int | None = 3000, seed: int = 0) -> float:
+                         max_train: int | None = 3000, seed: int = 0, per_dimension: bool = False):
     """How well the true states can be read off the latents (Section 5.3).
 
     One RBF support-vector regressor per state dimension (scikit-learn's defaults: C = 1,
@@ -44,6 +44,8 @@ def svr_regression_error(train_latents, train_states, test_latents, test_states,
     scale from run to run and the kernel's width should not depend on that.
 
     ``max_train`` caps the training points (a random subset; SVR costs O(N^2)); None uses all.
+    ``per_dimension=True`` returns the RMSE of each state dimension (S,) instead (which of angle
+    and velocity the latents hold).
     """
     Z, S = np.asarray(train_latents, np.float64), np.asarray(train_states, np.float64)
     Zt, St = np.asarray(test_latents, np.float64), np.asarray(test_states, np.float64)
@@ -62,6 +64,8 @@ def svr_regression_error(train_latents, train_states, test_latents, test_states,
     scaler = StandardScaler().fit(Z)
     Z, Zt = scaler.transform(Z), scaler.transform(Zt)
     pred = np.stack([SVR(kernel="rbf").fit(Z, S[:, d]).predict(Zt) for d in range(S.shape[1])], 1)
+    if per_dimension:
+        return np.sqrt(((pred - St) ** 2).mean(0))
     return float(np.sqrt(((pred - St) ** 2).mean()))
 
 

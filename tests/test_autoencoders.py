@@ -185,3 +185,27 @@ def test_svr_error_small_for_informative_latents_large_for_noise():
         svr_regression_error(np.full((4, 3), np.nan), states[:4], noise[:4], states[:4])
     with pytest.raises(ValueError, match="shapes do not match"):
         svr_regression_error(noise[:5], states[:4], noise[:4], states[:4])
+
+
+def test_representation_variants_train_cache_and_evaluate(tmp_path, monkeypatch):
+    from lgp_minimal import get_budget
+    from lgp_minimal.representation import (VARIANTS, checkpoint_path, evaluate_variant,
+                                            representation_data, train_variant)
+
+    monkeypatch.setenv("LGP_CACHE", str(tmp_path))
+    budget = get_budget("ci").replace(train_rollouts=3, val_rollouts=2, test_rollouts=2,
+                                      rollout_length=10, ae_epochs=1)
+    data = representation_data("lgp/Pendulum-v0", budget, progress=False)
+    assert data.observations("train").shape == (33, 6, 64, 64) and data.states("test").shape == (22, 3)
+    model, history = train_variant("lgp/Pendulum-v0", "AE", data, budget, seed=0, progress=False)
+    path = checkpoint_path("lgp/Pendulum-v0", "AE", budget, 0)
+    assert path.exists() and path.is_relative_to(tmp_path) and not model.variational
+    again, _ = train_variant("lgp/Pendulum-v0", "AE", data, budget, seed=0, progress=False)
+    for k, v in model.state_dict().items():
+        torch.testing.assert_close(again.state_dict()[k], v, rtol=0, atol=0)   # reused, not retrained
+    result = evaluate_variant(model, data)
+    assert set(result) == {"reconstruction", "regression", "regression_per_dim"}
+    assert result["regression_per_dim"].shape == (3,)
+    assert list(VARIANTS)[-1] == "AE" and VARIANTS["beta-VAE, beta=100"] == (True, 100.0)
+    with pytest.raises(ValueError, match="unknown variant"):
+        train_variant("lgp/Pendulum-v0", "VQ-VAE", data, budget, seed=0)

@@ -220,3 +220,26 @@ def test_vae_checkers_accept_the_library_and_explain_mistakes():
         check_vae_loss(lambda *a: loss(*a, kl_sign=-1.0))
     with pytest.raises(AssertionError, match="averaged over pixels"):
         check_vae_loss(lambda *a: loss(*a, reduce="mean"))
+
+
+def test_latent_checkers_accept_the_library_and_explain_mistakes():
+    from lgp_minimal.exercises import check_logistic_lr, check_sod_terms
+    from lgp_minimal.objectives import (batch_mll, gaussian_entropy, gaussian_log_likelihood,
+                                        logistic_lr)
+
+    def terms(next_obs, decoded, logvar, s, a, s2, gp, T, scale_mll=False):
+        B = len(next_obs)
+        rec = T / B * gaussian_log_likelihood(next_obs, decoded).sum()
+        ent = T / B * gaussian_entropy(logvar).sum() if logvar is not None else 0.0
+        mll = batch_mll(gp, s, a, s2).sum()
+        return rec, ent, mll * (T / B if scale_mll else 1)
+
+    check_sod_terms(terms)
+    with pytest.raises(AssertionError, match="III is scaled"):
+        check_sod_terms(lambda *args: terms(*args, scale_mll=True))
+    check_logistic_lr(logistic_lr)
+    with pytest.raises(AssertionError, match="exponent"):
+        def no_eta_star(t, eta0, eta_star, E):
+            k = math.log(eta_star / eta0 - 1) / (E * eta_star)
+            return eta_star * eta0 / (eta0 + (eta_star - eta0) * math.exp(-k * t))
+        check_logistic_lr(no_eta_star)

@@ -1,0 +1,228 @@
+"""Training latent GP dynamics models from images (Sections 4.5, 5.7).
+
+- ``train_separate`` (Section 4.5 / 5.7.1): the two-stage model. Take a trained AE or VAE of
+  Section 5.5 (fixed), encode rollouts, fit an identity-mean GP on the latent transitions exactly
+  as on physical states (Section 5.6: Adam 0.1, the same priors and penalty).
+- ``train_joint`` (Section 5.7.2): encoder, decoder and GP hyperparameters together on the MLL
+  objective (or the KL objective) over minibatches of transitions, Adam 1e-3 for the networks,
+  the logistic schedule of Eq. (5.7.1) for the GP; after every epoch the GP gets its evidence
+  (a fixed random subset of ``gp_evidence`` training transitions, encoded with the current
+  encoder) and the 1-step image error on the validation sequences is recorded; the epoch with
+  the lowest one is kept (model selection on validation data). Checkpoint / resume as for the
+  autoencoders.
+
+Image errors here are on the predicted frame i_{t+h} (the first three channels of the decoded
+observation) against the noise-free rendered frame, summed over its 64 x 64 x 3 values: the same
+measure for physical-state models (true renderer) and latent models (decoder).
+"""
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .budget import Budget
+from .checkpoint import load_checkpoint, save_checkpoint
+from .data import Rollouts, collect_rollouts
+from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .nets import Decoder, Encoder
+from .objectives import kl_objective, logistic_lr, mll_objective
+from .representation import LATENT_DIMS
+
+ACTION_REPEAT = {"lgp/Pendulum-v0": 1, "lgp/CartPole-v0": 3}      # Section 5.7.2
+GP_LR = (1e-5, 0.05)                                               # eta0, eta* of Eq. (5.7.1)
+OBJECTIVES = {"mll": mll_objective, "kl": kl_objective}
+
+
+def joint_data(env_id: str, budget: Budget, seed: int = 0, progress: bool = True):
+    """Sequences of ``joint_transitions`` steps for training / validation / test (Section 5.7.2:
+    500 / 50 / 50 at the full budget), with the environment's action repeat."""
+    n = (budget.joint_sequences, budget.val_rollouts, budget.test_rollouts)
+    r = collect_rollouts(env_id, sum(n), budget.joint_transitions, seed=seed,
+                         action_repeat=ACTION_REPEAT[env_id], progress=progress)
+    return r.split(*n)
+
+
+def frame_sse(decoded: torch.Tensor, frames_uint8: np.ndarray) -> np.ndarray:
+    """Squared error of the current frame (channels 0-2 of decoded observations (..., 6, H, W))
+    against noise-free frames (..., H, W, 3) uint8, summed over the frame: (...,)."""
+    truth = torch.from_numpy(np.moveaxis(frames_uint8, -1, -3).astype(np.float32) / 255.0)
+    return (decoded[..., :3, :, :] - truth).square().flatten(-3).sum(-1).numpy()
+
+
+def latent_multistep_errors(model: LatentGPDynamics, rollouts: Rollouts, horizon: int) -> dict:
+    """Fig. 5.15 / 5.20 for a latent model: from each rollout's first observation and its true
+    actions, predict ``horizon`` steps; ``image_sse`` (horizon,) is the mean over rollouts of
+    ``frame_sse`` at steps 1..horizon, ``latent_rmse`` (horizon,) the RMSE against the encodings
+    of the true observations (not comparable between models: each learns its own latent space)."""
+    if not 1 <= horizon <= rollouts.length:
+        raise ValueError(f"horizon must be in 1..{rollouts.length}, got {horizon}")
+    obs = torch.from_numpy(rollouts.observations)                         # (n, T + 1, 6, H, W)
+    latents, decoded = model.predict_observations(obs[:, 0], rollouts.actions[:, :horizon])
+    sse = frame_sse(decoded, rollouts.frames[:, 2:horizon + 2])           # frame of o_h is frames[h + 1]
+    n, T1 = obs.shape[:2]
+    true_latents = model.encode(obs[:, 1:horizon + 1].reshape(-1, *obs.shape[2:])).reshape(n, horizon, -1)
+    rmse = (latents - true_latents.double()).square().mean((0, 2)).sqrt().numpy()
+    return {"image_sse": sse.mean(0), "latent_rmse": rmse}
+
+
+def one_step_image_error(model: LatentGPDynamics, obs: torch.Tensor, actions, frames) -> float:
+    """Mean ``frame_sse`` of 1-step predictions over all transitions of sequences
+    obs (n, T + 1, 6, H, W), actions (n, T, A), frames (n, T + 2, H, W, 3)."""
+    n, T = actions.shape[:2]
+    s = model.encode(obs[:, :-1].reshape(n * T, *obs.shape[2:]))
+    s_next = model.predict_mean(s, torch.as_tensor(actions).reshape(n * T, -1))
+    decoded = model.decode(s_next)
+    return float(frame_sse(decoded, frames[:, 2:].reshape(n * T, *frames.shape[2:])).mean())
+
+
+def train_separate(env_id: str, autoencoder, budget: Budget, seed: int = 0,
+                   progress: bool = True) -> tuple[LatentGPDynamics, dict, Rollouts]:
+    """Section 5.7.1: a GP on the fixed latents of ``autoencoder`` (its encoder's mean).
+
+    Fits on ``dynamics_rollouts`` x ``dynamics_length`` random rollouts (15 x 75 in the thesis)
+    for ``dynamics_iterations`` Adam steps (lr 0.1), recording the 1-step latent RMSE on 5
+    further rollouts. Returns the model, the GP's history and the training rollouts.
+    """
+    data = collect_rollouts(env_id, budget.dynamics_rollouts + 5, budget.dynamics_length,
+                            seed=1000 + seed, progress=progress)
+    train, val = data.split(budget.dynamics_rollouts, 5)
+    model = LatentGPDynamics(autoencoder.encoder, autoencoder.decoder,
+                             GPDynamics(autoencoder.encoder.latent_dim, train.actions.shape[-1]))
+
+    def latents(r: Rollouts) -> np.ndarray:
+        obs = torch.from_numpy(r.observations.reshape(-1, *r.observations.shape[2:]))
+        return model.encode(obs).reshape(r.n_rollouts, r.length + 1, -1).numpy()
+
+    history = model.gp_dynamics.fit(*transitions(latents(train), train.actions),
+                                    iterations=budget.dynamics_iterations, lr=0.1,
+                                    validation=transitions(latents(val), val.actions), progress=progress)
+    return model, history, train
+
+
+def _new_model(env_id: str, action_dim: int, budget: Budget, probabilistic: bool, init_from=None):
+    J = LATENT_DIMS[env_id]
+    encoder = Encoder(J, probabilistic=probabilistic, width=budget.ae_width)
+    decoder = Decoder(J, width=budget.ae_width)
+    if init_from is not None:                       # warm start from a Section 5.5 autoencoder
+        enc_state = {k: v for k, v in init_from.encoder.state_dict().items()
+                     if k in encoder.state_dict() and v.shape == encoder.state_dict()[k].shape}
+        encoder.load_state_dict(enc_state, strict=False)
+        decoder.load_state_dict(init_from.decoder.state_dict())
+    return LatentGPDynamics(encoder, decoder, GPDynamics(J, action_dim))
+
+
+def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, seed: int = 0,
+                objective: str = "mll", probabilistic: bool = False, init_from=None,
+                turn_epoch: float | None = None, prediction: float = 0.0,
+                checkpoint: str | Path | None = None,
+                progress: bool = True) -> tuple[LatentGPDynamics, dict]:
+    """Section 5.7.2. Returns the model (best validation epoch, evidence set) and its history.
+
+    Args:
+        train, val: sequences from :func:`joint_data`.
+        objective: "mll" (Eq. 4.4.15, the thesis's) or "kl" (Eq. 4.4.6; needs probabilistic).
+        probabilistic: Gaussian encoder instead of the Dirac (deterministic) one.
+        init_from: an ``Autoencoder`` to start the encoder and decoder from (beyond the thesis).
+        turn_epoch: E of Eq. (5.7.1); default a third of ``joint_epochs`` (thesis: 1000 of 3000).
+        prediction: weight of the one-step prediction term of ``objectives.mll_objective``
+            (beyond the thesis; 0 is the thesis's objective; MLL objective only).
+    History: per epoch ``loss``, ``reconstruction``, ``mll_per_point`` (MLL objective),
+    ``val_one_step`` (1-step frame SSE on ``val``), ``gp_lr``, ``lengthscale`` (E, S + A),
+    ``outputscale`` (E,), ``noise`` (E,), ``epoch_time_s``; ``best_epoch``.
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {list(OBJECTIVES)}, got {objective!r}")
+    if prediction and objective != "mll":
+        raise ValueError("the prediction term is part of the MLL objective; use objective='mll'")
+    if objective == "kl" and not probabilistic:
+        raise ValueError("the KL objective needs probabilistic=True (Section 4.4.1)")
+    epochs, batch = budget.joint_epochs, budget.joint_batch_size
+    turn = turn_epoch if turn_epoch is not None else max(1.0, epochs / 3)
+    torch.manual_seed(seed)
+    model = _new_model(env_id, train.actions.shape[-1], budget, probabilistic, init_from)
+    obs = torch.from_numpy(train.observations)                            # (n, T + 1, 6, H, W)
+    acts = torch.from_numpy(train.actions.astype(np.float32))
+    val_obs = torch.from_numpy(val.observations)
+    n, T = acts.shape[:2]
+    N = n * T
+    generator = torch.Generator().manual_seed(seed)
+    evidence = torch.randperm(N, generator=generator)[:budget.gp_evidence]
+    ev_i, ev_t = evidence // T, evidence % T
+
+    def set_evidence():
+        model.set_evidence(obs[ev_i, ev_t], acts[ev_i, ev_t], obs[ev_i, ev_t + 1])
+
+    set_evidence()
+    nets = list(model.encoder.parameters()) + list(model.decoder.parameters())
+    opt_nets = torch.optim.Adam(nets, lr=1e-3)
+    opt_gp = torch.optim.Adam(model.gp_dynamics.gp.parameters(), lr=GP_LR[0])
+    keys = ("loss", "reconstruction", "mll_per_point", "val_one_step", "gp_lr", "lengthscale",
+            "outputscale", "noise", "epoch_time_s")
+    state = {"epoch": 0, "history": {k: [] for k in keys}, "best": float("inf"), "best_epoch": 0,
+             "best_model": copy.deepcopy(model.state_dict())}
+    settings = {"seed": seed, "objective": objective, "probabilistic": probabilistic, "batch": batch,
+                "prediction": prediction}
+    path = Path(checkpoint) if checkpoint is not None else None
+    if path is not None and path.exists():
+        saved = load_checkpoint(path, settings)
+        model.load_state_dict(saved["model"])
+        opt_nets.load_state_dict(saved["opt_nets"])
+        opt_gp.load_state_dict(saved["opt_gp"])
+        generator.set_state(saved["generator"])
+        state = {k: saved[k] for k in state}
+    fn = OBJECTIVES[objective]
+    bar = tqdm(range(state["epoch"], epochs), desc=f"joint {objective}", initial=state["epoch"],
+               total=epochs, disable=not progress, leave=False)
+    for epoch in bar:
+        t0 = time.perf_counter()
+        lr_gp = logistic_lr(epoch, *GP_LR, turn_epoch=turn)
+        for group in opt_gp.param_groups:
+            group["lr"] = lr_gp
+        model.train()
+        sums, steps = np.zeros(3), 0
+        for idx in torch.randperm(N, generator=generator).split(batch):
+            if len(idx) < max(4, batch // 2) and steps > 0:
+                continue                                 # drop a small remainder batch
+            i, t = idx // T, idx % T
+            extra = {"prediction": prediction} if prediction else {}
+            terms = fn(model, obs[i, t], acts[i, t], obs[i, t + 1], N, generator, **extra)
+            opt_nets.zero_grad()
+            opt_gp.zero_grad()
+            terms["loss"].backward()
+            opt_nets.step()
+            opt_gp.step()
+            sums += [float(terms["loss"].detach()), float(terms["reconstruction"]) / N,
+                     float(terms.get("mll_per_point", torch.zeros(1)).sum())]
+            steps += 1
+        set_evidence()
+        val_err = one_step_image_error(model, val_obs, val.actions, val.frames)
+        gp = model.gp_dynamics.gp
+        h = state["history"]
+        for k, v in zip(keys[:3], sums / steps):
+            h[k].append(float(v))
+        h["val_one_step"].append(val_err)
+        h["gp_lr"].append(lr_gp)
+        for k in ("lengthscale", "outputscale", "noise"):
+            h[k].append(getattr(gp, k).detach().numpy().copy())
+        if not np.isfinite(val_err):
+            raise FloatingPointError(f"validation error is {val_err} after epoch {epoch + 1}")
+        if val_err < state["best"]:
+            state.update(best=val_err, best_epoch=epoch + 1, best_model=copy.deepcopy(model.state_dict()))
+        h["epoch_time_s"].append(time.perf_counter() - t0)
+        state["epoch"] = epoch + 1
+        bar.set_postfix(loss=f"{h['loss'][-1]:.2f}", val=f"{val_err:.1f}", best=state["best_epoch"])
+        if path is not None:
+            save_checkpoint({**state, **settings, "model": model.state_dict(),
+                             "opt_nets": opt_nets.state_dict(), "opt_gp": opt_gp.state_dict(),
+                             "generator": generator.get_state()}, path)
+    model.load_state_dict(state["best_model"])
+    set_evidence()
+    model.eval()
+    history = {k: np.asarray(v) for k, v in state["history"].items()}
+    history["best_epoch"] = state["best_epoch"]
+    return model, history

@@ -1,0 +1,194 @@
+"""Training objectives of the latent GP dynamics model (Section 4.4) and the GP learning-rate
+schedule of Section 5.7.2.
+
+A batch holds B transitions (o_{t-1}, a_{t-1}, o_t) drawn from a training set of T transitions.
+The observation model is a Gaussian with unit variance around the decoder's output (Section 4.4),
+so log p(o | s) = -1/2 ||o - dec(s)||^2 up to the constant -n/2 log(2 pi), which is left out of
+every reported value (n = 24576 pixel values; it does not change any gradient).
+
+- ``mll_objective``: Eq. (4.4.15) with the subset-of-data approximation, Eqs. (4.4.17)-(4.4.19):
+      I   = T/B sum_{t in B} log p(o_t | s_t),                 s_t ~ q(s_t | o_t)
+      II  = T/B sum_{t in B} h(q(s_t | o_t))                   (probabilistic encoder only)
+      III = sum_e log p(s_B^(e) | s_{B-1}, a_{B-1})            the GP MLL (3.3.13) of the batch
+  plus the log Gamma priors of Section 5.7.2 on the GP hyperparameters; the loss is
+  -(I + II + III + log prior) / T plus the signal-to-noise penalty (5.4.1) per GP.
+- ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
+  Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
+  is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on
+  the other half, so no point predicts itself. Scaled to T like the MLL objective.
+
+Both return a dict of tensors: ``loss`` (minimise) and the terms, for logging.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .autoencoders import gaussian_kl, reparametrize
+from .kernels import rbf
+from .linalg import safe_cholesky
+from .mll import FIX_HINT, ExactMLL
+from .priors import gamma_log_prob, snr_penalty
+
+LOG_2PI_E = math.log(2 * math.pi * math.e)
+
+
+def logistic_lr(t, eta0: float = 1e-5, eta_star: float = 0.05, turn_epoch: float = 1000.0) -> float:
+    """The GP learning rate at epoch t, Eq. (5.7.1):
+
+        eta(t) = eta* eta0 / (eta0 + (eta* - eta0) exp(-eta* k t)).
+
+    The thesis's k is garbled; it wants the turning point at epoch E with eta(E) ~ eta*/2 and
+    eta(2E) ~ eta*. Solving eta(E) = eta*/2 exactly:
+        2 eta0 = eta0 + (eta* - eta0) exp(-eta* k E)  =>  exp(-eta* k E) = eta0 / (eta* - eta0)
+        =>  k = log(S - 1) / (E eta*),  S := eta* / eta0
+    (the thesis's "log(S / (a - 1)) / (E S)" read as log(S - 1) / (E eta*)). Then
+    exp(-eta* k 2E) = (eta0 / (eta* - eta0))^2 and eta(2E) = eta* - eta0 exactly, so
+    eta(0) = eta0, eta(E) = eta*/2, eta(2E) = eta* - eta0 ~ eta*, and eta -> eta* as t -> inf.
+    """
+    if not (0 < eta0 < eta_star):
+        raise ValueError(f"need 0 < eta0 < eta_star, got eta0={eta0}, eta_star={eta_star}")
+    if not turn_epoch > 0:
+        raise ValueError(f"turn_epoch must be > 0, got {turn_epoch}")
+    if t < 0:
+        raise ValueError(f"t must be >= 0, got {t}")
+    k = math.log(eta_star / eta0 - 1.0) / (turn_epoch * eta_star)
+    return eta_star * eta0 / (eta0 + (eta_star - eta0) * math.exp(-eta_star * k * t))
+
+
+def gaussian_entropy(logvar: torch.Tensor) -> torch.Tensor:
+    """Differential entropy of N(mu, diag exp(logvar)) per row, Eq. (4.4.16):
+    h = J/2 log(2 pi e) + 1/2 sum_j log sigma_j^2; (B, J) -> (B,)."""
+    return 0.5 * logvar.shape[-1] * LOG_2PI_E + 0.5 * logvar.sum(-1)
+
+
+def gaussian_log_likelihood(obs: torch.Tensor, decoded: torch.Tensor) -> torch.Tensor:
+    """log N(o; dec(s), I) without its constant: -1/2 sum of squared pixel errors, (B,)."""
+    return -0.5 * (obs - decoded).flatten(1).square().sum(-1)
+
+
+def _encode(encoder, obs, generator):
+    """Latent sample, and (mean, logvar) or None for a deterministic (Dirac) encoder."""
+    out = encoder(obs)
+    if isinstance(out, tuple):
+        mean, logvar = out
+        return reparametrize(mean, logvar, generator), (mean, logvar)
+    return out, None
+
+
+def _gp_terms(gp, priors: bool, penalty: bool):
+    log_prior = gp.raw_noise.new_zeros(())
+    if priors:
+        from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
+        log_prior = (gamma_log_prob(gp.outputscale, *OUTPUTSCALE_PRIOR).sum()
+                     + gamma_log_prob(gp.lengthscale, *LENGTHSCALE_PRIOR).sum())
+    pen = snr_penalty(gp.outputscale, gp.noise).sum() if penalty else log_prior.new_zeros(())
+    return log_prior, pen
+
+
+def batch_mll(gp, states, actions, next_states) -> torch.Tensor:
+    """GP marginal log-likelihood (3.3.13) of a batch of latent transitions with the identity
+    mean and ``gp``'s hyperparameters, differentiable in the latents: (E,)."""
+    x = torch.cat([states, actions], -1).to(gp.raw_noise.dtype)
+    r = (next_states.to(x.dtype) - states.to(x.dtype)).mT                 # (E, B) y - mu(x)
+    return ExactMLL.apply(x, r, gp.lengthscale, gp.outputscale, gp.noise)
+
+
+def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
+                  priors: bool = True, penalty: bool = True,
+                  prediction: float = 0.0) -> dict[str, torch.Tensor]:
+    """Eq. (4.4.15) on a batch, Eqs. (4.4.17)-(4.4.19). See the module docstring.
+
+    Args:
+        model: ``LatentGPDynamics`` (encoder, decoder, and ``gp_dynamics.gp`` for the
+            hyperparameters). obs, next_obs: (B, 6, 64, 64); actions (B, A).
+        n_total: T, the number of transitions in the training set (the T / B scaling).
+        prediction: weight of a one-step *prediction* term (beyond the thesis, the multi-step
+            idea of its Chapter 6 with one step): with the first half of the batch as the GP's
+            evidence, the GP's predicted mean for the second half is decoded and scored against
+            o_t like the reconstruction, T / (B/2) sum log p(o_t | dec(E[s_t | s_{t-1}, a_{t-1}])).
+            It rewards latents from which the GP *and* the decoder can tell the next image, so
+            the velocity must be in them. 0 (the default) is the thesis's objective.
+    """
+    B = obs.shape[0]
+    _check_batch(obs, actions, next_obs, n_total)
+    gp = model.gp_dynamics.gp
+    s_prev, _ = _encode(model.encoder, obs, generator)
+    s_next, q_next = _encode(model.encoder, next_obs, generator)
+    scale = n_total / B
+    rec = scale * gaussian_log_likelihood(next_obs, model.decoder(s_next)).sum()          # I
+    ent = scale * gaussian_entropy(q_next[1]).sum() if q_next is not None else rec.new_zeros(())  # II
+    mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                      # III (E,)
+    log_prior, pen = _gp_terms(gp, priors, penalty)
+    pred = rec.new_zeros(())
+    if prediction:
+        h = B // 2
+        x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
+        mean_p, _ = gp_predictive(gp, x[:h], s_next[:h].to(x.dtype), x[h:])
+        decoded = model.decoder(mean_p.to(s_next.dtype))
+        pred = n_total / (B - h) * gaussian_log_likelihood(next_obs[h:], decoded).sum()
+    loss = -(rec.double() + ent.double() + mll.sum() + log_prior + prediction * pred.double()) / n_total + pen
+    return {"loss": loss, "reconstruction": rec.detach(), "entropy": ent.detach(),
+            "mll": mll.detach(), "mll_per_point": mll.detach() / B, "penalty": pen.detach(),
+            "prediction": pred.detach()}
+
+
+def gp_predictive(gp, x_train, y_train, x_test):
+    """The identity-mean GP's predictive N(mean, var) (noise included) at x_test given evidence
+    (x_train (N, S + A), y_train (N, S)); differentiable in all arguments and hyperparameters."""
+    S = y_train.shape[-1]
+    Ky = rbf(x_train, x_train, gp.lengthscale, gp.outputscale)                         # (E, N, N)
+    Ky = Ky + torch.diag_embed(gp.noise[:, None].expand(-1, x_train.shape[0]))
+    L = safe_cholesky(Ky, names=[f"latent GP {e}" for e in range(S)], hint=FIX_HINT)
+    r = (y_train - x_train[:, :S]).mT.unsqueeze(-1)                                    # (E, N, 1)
+    alpha = torch.cholesky_solve(r, L)                                                 # (E, N, 1)
+    Ks = rbf(x_train, x_test, gp.lengthscale, gp.outputscale)                          # (E, N, M)
+    mean = x_test[:, :S] + (Ks * alpha).sum(-2).mT                                     # (M, S)
+    v = torch.linalg.solve_triangular(L, Ks, upper=False)                              # (E, N, M)
+    var = (gp.outputscale[:, None] - v.square().sum(-2) + gp.noise[:, None]).mT        # (M, S)
+    return mean, var.clamp_min(gp.noise_bound)
+
+
+def kl_objective(model, obs, actions, next_obs, n_total: int, generator=None,
+                 priors: bool = True, penalty: bool = True) -> dict[str, torch.Tensor]:
+    """Eq. (4.4.6) on a batch with the probabilistic encoder, plus KL(q || N(0, I)).
+
+    The first half of the batch is the GP's evidence, the KL of the latent state prediction is
+    taken on the second half (each term scaled to the T transitions of the training set).
+    """
+    B = obs.shape[0]
+    _check_batch(obs, actions, next_obs, n_total)
+    if B < 4:
+        raise ValueError(f"kl_objective needs a batch of at least 4 transitions (half is the GP's "
+                         f"evidence), got {B}")
+    gp = model.gp_dynamics.gp
+    s_prev, _ = _encode(model.encoder, obs, generator)
+    s_next, q_next = _encode(model.encoder, next_obs, generator)
+    if q_next is None:
+        raise ValueError("kl_objective needs the probabilistic encoder (Encoder(probabilistic=True))")
+    rec = (n_total / B) * gaussian_log_likelihood(next_obs, model.decoder(s_next)).sum()
+    h = B // 2
+    dt = gp.raw_noise.dtype
+    x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(dt)
+    mean_p, var_p = gp_predictive(gp, x[:h], s_next[:h].to(dt), x[h:])
+    m_q, lv_q = q_next[0][h:].to(dt), q_next[1][h:].to(dt)
+    # KL(N(m_q, v_q) || N(mean_p, var_p)) for diagonal Gaussians, summed over latent dimensions
+    kl_pred = 0.5 * (torch.log(var_p) - lv_q + (lv_q.exp() + (m_q - mean_p) ** 2) / var_p - 1).sum(-1)
+    kl_pred = (n_total / (B - h)) * kl_pred.sum()
+    kl_prior = (n_total / B) * gaussian_kl(*q_next).sum()
+    log_prior, pen = _gp_terms(gp, priors, penalty)
+    loss = -(rec.double() - kl_pred - kl_prior.double() + log_prior) / n_total + pen
+    return {"loss": loss, "reconstruction": rec.detach(), "kl_prediction": kl_pred.detach(),
+            "kl_prior": kl_prior.detach(), "penalty": pen.detach()}
+
+
+def _check_batch(obs, actions, next_obs, n_total):
+    if obs.shape != next_obs.shape or obs.ndim != 4:
+        raise ValueError(f"obs and next_obs must both be (B, 6, 64, 64), got {tuple(obs.shape)} "
+                         f"and {tuple(next_obs.shape)}")
+    if actions.ndim != 2 or actions.shape[0] != obs.shape[0]:
+        raise ValueError(f"actions must be (B, A) with B = {obs.shape[0]}, got {tuple(actions.shape)}")
+    if not (isinstance(n_total, int) and n_total >= obs.shape[0]):
+        raise ValueError(f"n_total (T, transitions in the training set) must be an integer >= the "
+                         f"batch size {obs.shape[0]}, got {n_total!r}")

@@ -1,0 +1,140 @@
+"""Latent GP dynamics from images: the objectives of Section 4.4, the schedule of Eq. (5.7.1), the
+latent model and its training (Sections 4.5, 5.7)."""
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch.distributions import Normal
+
+from lgp_minimal import get_budget
+from lgp_minimal.data import collect_rollouts
+from lgp_minimal.dynamics import GPDynamics, LatentGPDynamics
+from lgp_minimal.gp import GP, IdentityMean
+from lgp_minimal.latent_training import latent_multistep_errors, train_joint
+from lgp_minimal.nets import Decoder, Encoder
+from lgp_minimal.objectives import (gaussian_entropy, gp_predictive, kl_objective, logistic_lr,
+                                    mll_objective)
+
+
+def tiny_model(probabilistic=False, J=2, A=1, B=6, seed=0):
+    torch.manual_seed(seed)
+    enc, dec = Encoder(J, probabilistic=probabilistic, width=4), Decoder(J, width=4)
+    gpd = GPDynamics(J, A)
+    gpd.set_data(torch.randn(5, J), torch.randn(5, A), torch.randn(5, J))
+    gpd.gp.set_hyperparameters(lengthscale=1.3, outputscale=0.7, noise=0.05)
+    model = LatentGPDynamics(enc, dec, gpd)
+    g = torch.Generator().manual_seed(seed)
+    obs, nxt = torch.rand(B, 6, 64, 64, generator=g), torch.rand(B, 6, 64, 64, generator=g)
+    return model, obs, torch.randn(B, A, generator=g), nxt
+
+
+def test_logistic_schedule_at_0_E_and_2E():
+    eta0, eta_star, E = 1e-5, 0.05, 1000
+    assert logistic_lr(0, eta0, eta_star, E) == pytest.approx(eta0)
+    assert logistic_lr(E, eta0, eta_star, E) == pytest.approx(eta_star / 2)
+    assert logistic_lr(2 * E, eta0, eta_star, E) == pytest.approx(eta_star - eta0)
+    assert logistic_lr(10 * E, eta0, eta_star, E) == pytest.approx(eta_star, rel=1e-6)
+    values = [logistic_lr(t, eta0, eta_star, E) for t in range(0, 3000, 50)]
+    assert all(b > a for a, b in zip(values, values[1:]))                  # increasing
+    with pytest.raises(ValueError, match="eta0"):
+        logistic_lr(0, 0.1, 0.05, E)
+    with pytest.raises(ValueError, match="turn_epoch"):
+        logistic_lr(0, eta0, eta_star, 0)
+
+
+def test_entropy_of_a_diagonal_gaussian_is_eq_4_4_16():
+    logvar = torch.randn(4, 3)
+    oracle = Normal(torch.zeros(4, 3), (0.5 * logvar).exp()).entropy().sum(-1)
+    torch.testing.assert_close(gaussian_entropy(logvar), oracle)
+    # Eq. (4.4.16): 1/2 log((2 pi e)^N) + 1/2 sum log sigma_i^2, by hand for one row
+    hand = 0.5 * 3 * math.log(2 * math.pi * math.e) + 0.5 * float(logvar[0].sum())
+    assert float(gaussian_entropy(logvar)[0]) == pytest.approx(hand, rel=1e-6)
+
+
+def test_mll_objective_terms_by_hand_and_the_T_over_B_scaling():
+    model, obs, actions, nxt = tiny_model()
+    B, T = obs.shape[0], 60
+    terms = model_terms = mll_objective(model, obs, actions, nxt, n_total=T)
+    with torch.no_grad():
+        s, s2 = model.encoder(obs), model.encoder(nxt)
+        rec = T / B * (-0.5 * (nxt - model.decoder(s2)).square().sum())
+        gp = model.gp_dynamics.gp
+        ref = GP(torch.cat([s, actions], -1).double(), s2.double(), lengthscale=gp.lengthscale,
+                 outputscale=gp.outputscale, noise=gp.noise, mean=IdentityMean(2))
+        mll = ref.log_marginal_likelihood()
+    torch.testing.assert_close(terms["reconstruction"], rec, rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(terms["mll"], mll, rtol=1e-6, atol=1e-6)
+    assert float(terms["entropy"]) == 0.0                                  # Dirac encoder
+    doubled = mll_objective(model, obs, actions, nxt, n_total=2 * T)
+    torch.testing.assert_close(doubled["reconstruction"], 2 * model_terms["reconstruction"])
+    torch.testing.assert_close(doubled["mll"], model_terms["mll"])          # III is not scaled
+
+
+def test_mll_objective_entropy_for_the_probabilistic_encoder():
+    model, obs, actions, nxt = tiny_model(probabilistic=True)
+    g = torch.Generator().manual_seed(1)
+    terms = mll_objective(model, obs, actions, nxt, n_total=12, generator=g)
+    with torch.no_grad():
+        _, logvar = model.encoder(nxt)
+    torch.testing.assert_close(terms["entropy"], 12 / 6 * gaussian_entropy(logvar).sum())
+
+
+@pytest.mark.parametrize("objective,probabilistic", [(mll_objective, False), (mll_objective, True),
+                                                     (kl_objective, True)])
+def test_gradients_reach_encoder_decoder_and_gp(objective, probabilistic):
+    model, obs, actions, nxt = tiny_model(probabilistic=probabilistic)
+    objective(model, obs, actions, nxt, n_total=30)["loss"].backward()
+    for part in (model.encoder, model.decoder, model.gp_dynamics.gp):
+        grads = [p.grad for p in part.parameters()]
+        assert all(g is not None for g in grads), type(part).__name__
+        assert sum(float(g.abs().sum()) for g in grads) > 0, type(part).__name__
+
+
+def test_gp_predictive_matches_the_gp_class():
+    model, *_ = tiny_model(J=3)
+    gp = model.gp_dynamics.gp
+    x, y, xs = torch.randn(20, 4, dtype=torch.float64), torch.randn(20, 3, dtype=torch.float64), \
+        torch.randn(7, 4, dtype=torch.float64)
+    mean, var = gp_predictive(gp, x, y, xs)
+    ref = GP(x, y, lengthscale=gp.lengthscale, outputscale=gp.outputscale, noise=gp.noise,
+             mean=IdentityMean(3))
+    m_ref, v_ref = ref.predict(xs, noise=True)
+    torch.testing.assert_close(mean.detach(), m_ref.detach())
+    torch.testing.assert_close(var.detach(), v_ref.detach())
+
+
+def test_objectives_reject_bad_batches():
+    model, obs, actions, nxt = tiny_model()
+    with pytest.raises(ValueError, match="n_total"):
+        mll_objective(model, obs, actions, nxt, n_total=2)
+    with pytest.raises(ValueError, match="actions"):
+        mll_objective(model, obs, actions[:3], nxt, n_total=30)
+    with pytest.raises(ValueError, match="probabilistic"):
+        kl_objective(model, obs, actions, nxt, n_total=30)
+
+
+@pytest.fixture(scope="module")
+def tiny_sequences():
+    r = collect_rollouts("lgp/Pendulum-v0", 6, 8, seed=3, cache=False, progress=False)
+    return r.split(4, 2)
+
+
+def test_a_tiny_joint_run_lowers_the_loss_and_resumes(tiny_sequences, tmp_path):
+    train, val = tiny_sequences
+    budget = get_budget("ci").replace(joint_epochs=4, joint_batch_size=16, gp_evidence=20, ae_width=4)
+    model, h = train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, progress=False)
+    assert h["loss"].shape == (4,) and h["loss"][-1] < h["loss"][0]
+    assert h["best_epoch"] == int(np.argmin(h["val_one_step"])) + 1
+    assert model.gp_dynamics.gp.train_x.shape == (20, 4)
+    err = latent_multistep_errors(model, val, horizon=5)
+    assert err["image_sse"].shape == err["latent_rmse"].shape == (5,)
+    ckpt = tmp_path / "joint.pt"
+    short = budget.replace(joint_epochs=2)
+    train_joint("lgp/Pendulum-v0", train, val, short, seed=0, progress=False, checkpoint=ckpt,
+                turn_epoch=4 / 3)
+    resumed, h2 = train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, progress=False,
+                              checkpoint=ckpt)
+    np.testing.assert_allclose(h2["loss"], h["loss"], rtol=1e-6)
+    for k, v in model.state_dict().items():
+        torch.testing.assert_close(resumed.state_dict()[k], v, rtol=1e-6, atol=1e-7)
