@@ -90,7 +90,7 @@ BUDGETS: dict[str, Budget] = {
     "cpu": Budget(
         name="cpu",
         gp_grid_points=1001, gp_fit_iterations=300, gp_mll_grid=120,
-        nn_regression_epochs=300, nn_ae_rollouts=30, nn_ae_epochs=25,
+        nn_regression_epochs=300, nn_ae_rollouts=30, nn_ae_epochs=50,
         train_rollouts=100, val_rollouts=20, test_rollouts=20, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=300,
         ae_epochs=20, ae_batch_size=16, ae_width=8, ae_seeds=(1, 2),

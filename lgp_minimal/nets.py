@@ -92,3 +92,27 @@ class Decoder(nn.Module):
 
     def forward(self, latents: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.logits(latents))
+
+
+class RewardMLP(nn.Module):
+    """The reward model of Sections 4.7.1 and 5.8: r(s, a) from an MLP on [s, a] with two hidden
+    layers of ``hidden`` (100) ReLU units and a linear output; (B, S), (B, A) -> (B,)."""
+
+    def __init__(self, state_dim: int, action_dim: int, hidden: int = 100):
+        super().__init__()
+        for name, v in (("state_dim", state_dim), ("action_dim", action_dim), ("hidden", hidden)):
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        self.state_dim, self.action_dim = state_dim, action_dim
+        self.net = nn.Sequential(nn.Linear(state_dim + action_dim, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        states, actions = torch.as_tensor(states), torch.as_tensor(actions)
+        if states.shape[-1] != self.state_dim or actions.shape[-1] != self.action_dim or \
+                states.shape[:-1] != actions.shape[:-1]:
+            raise ValueError(f"states (..., {self.state_dim}) and actions (..., {self.action_dim}) "
+                             f"with the same leading shape expected, got {tuple(states.shape)} and "
+                             f"{tuple(actions.shape)}")
+        dtype = self.net[0].weight.dtype
+        return self.net(torch.cat([states.to(dtype), actions.to(dtype)], -1)).squeeze(-1)

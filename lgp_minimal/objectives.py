@@ -11,7 +11,10 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
       II  = T/B sum_{t in B} h(q(s_t | o_t))                   (probabilistic encoder only)
       III = sum_e log p(s_B^(e) | s_{B-1}, a_{B-1})            the GP MLL (3.3.13) of the batch
   plus the log Gamma priors of Section 5.7.2 on the GP hyperparameters; the loss is
-  -(I + II + III + log prior) / T plus the signal-to-noise penalty (5.4.1) per GP.
+  -(I + II + III + log prior) / T plus the signal-to-noise penalty (5.4.1) per GP. Beyond the
+  thesis, ``prediction > 0`` adds a one-step prediction term (decode the GP's prediction of s_t
+  and score it against o_t, see the function), which the Section 5.7 chapter needs at laptop
+  budgets to learn the velocity.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
   is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on

@@ -138,3 +138,20 @@ def test_a_tiny_joint_run_lowers_the_loss_and_resumes(tiny_sequences, tmp_path):
     np.testing.assert_allclose(h2["loss"], h["loss"], rtol=1e-6)
     for k, v in model.state_dict().items():
         torch.testing.assert_close(resumed.state_dict()[k], v, rtol=1e-6, atol=1e-7)
+
+
+def test_prediction_term_decodes_the_gp_prediction_of_the_second_half():
+    model, obs, actions, nxt = tiny_model(B=8)
+    T = 40
+    plain = mll_objective(model, obs, actions, nxt, n_total=T)
+    assert float(plain["prediction"]) == 0.0
+    terms = mll_objective(model, obs, actions, nxt, n_total=T, prediction=0.5)
+    with torch.no_grad():
+        s, s2 = model.encoder(obs), model.encoder(nxt)
+        x = torch.cat([s, actions], -1).double()
+        mean, _ = gp_predictive(model.gp_dynamics.gp, x[:4], s2[:4].double(), x[4:])
+        hand = T / 4 * (-0.5 * (nxt[4:] - model.decoder(mean.float())).square().sum())
+    torch.testing.assert_close(terms["prediction"], hand, rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(terms["loss"] - plain["loss"], -0.5 * hand.double() / T, rtol=1e-4, atol=1e-6)
+    terms["loss"].backward()
+    assert all(p.grad is not None for p in model.encoder.parameters())
