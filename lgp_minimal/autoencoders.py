@@ -100,7 +100,8 @@ class Autoencoder(nn.Module):
         return {"reconstruction": rec, "kl": kl, "loss": rec + beta * kl}
 
 
-def _batched(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
+def in_batches(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
+    """fn applied to consecutive batches of ``obs`` without gradients, concatenated."""
     with torch.no_grad():
         return torch.cat([fn(obs[i:i + batch_size]) for i in range(0, len(obs), batch_size)])
 
@@ -108,13 +109,13 @@ def _batched(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
 def encode(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
     """Latent means of many observations (N, 6, 64, 64) -> (N, J) numpy, in batches, no grad."""
     model.eval()
-    return _batched(model.encode, torch.as_tensor(obs), batch_size).numpy()
+    return in_batches(model.encode, torch.as_tensor(obs), batch_size).numpy()
 
 
 def reconstruct(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
     """Reconstructions dec(mu(o)) of many observations, (N, 6, 64, 64) numpy."""
     model.eval()
-    return _batched(model.reconstruct, torch.as_tensor(obs), batch_size).numpy()
+    return in_batches(model.reconstruct, torch.as_tensor(obs), batch_size).numpy()
 
 
 def evaluate_loss(model: Autoencoder, obs, batch_size: int = 256, seed: int = 0) -> dict[str, float]:

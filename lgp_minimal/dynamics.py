@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .autoencoders import in_batches
 from .gp import GP, IdentityMean
 from .nets import IMAGE_SHAPE
 
@@ -157,23 +158,19 @@ class LatentGPDynamics(nn.Module):
     def latent_dim(self) -> int:
         return self.encoder.latent_dim
 
-    def _batched(self, fn, x, batch_size):
-        with torch.no_grad():
-            return torch.cat([fn(x[i:i + batch_size]) for i in range(0, len(x), batch_size)])
-
     def encode(self, obs, batch_size: int = 256) -> torch.Tensor:
         """Latent states (the encoder's mean) of observations (N, 6, 64, 64): (N, J), no grad."""
         def mean(o):
             out = self.encoder(o)
             return out[0] if isinstance(out, tuple) else out
         self.encoder.eval()
-        return self._batched(mean, torch.as_tensor(obs), batch_size)
+        return in_batches(mean, torch.as_tensor(obs), batch_size)
 
     def decode(self, states, batch_size: int = 256) -> torch.Tensor:
         """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, J), no grad."""
         self.decoder.eval()
         states = torch.as_tensor(states).to(self.decoder.linear.weight.dtype)
-        return self._batched(self.decoder, states, batch_size)
+        return in_batches(self.decoder, states, batch_size)
 
     def set_evidence(self, obs, actions, next_obs) -> None:
         """Encode transitions (o_t, a_t, o_{t+1}) and make them the GP's evidence (Section 5.9:

@@ -29,6 +29,7 @@ import math
 import torch
 
 from .autoencoders import gaussian_kl, reparametrize
+from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .kernels import rbf
 from .linalg import safe_cholesky
 from .mll import FIX_HINT, ExactMLL
@@ -83,7 +84,6 @@ def _encode(encoder, obs, generator):
 def _gp_terms(gp, priors: bool, penalty: bool):
     log_prior = gp.raw_noise.new_zeros(())
     if priors:
-        from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
         log_prior = (gamma_log_prob(gp.outputscale, *OUTPUTSCALE_PRIOR).sum()
                      + gamma_log_prob(gp.lengthscale, *LENGTHSCALE_PRIOR).sum())
     pen = snr_penalty(gp.outputscale, gp.noise).sum() if penalty else log_prior.new_zeros(())
