@@ -61,6 +61,11 @@ class Budget:
     cem_elites: int              # K
     control_steps: int           # MPC steps in the real environment (Table 5.4: 100)
     mm_planning_evidence: int    # GP evidence when CEM plans through moment matching (Section 4.6.2)
+    mm_candidates: int           # J of the moment-matching planner (K = J / 10)
+    mm_iterations: int           # I of the moment-matching planner
+    control_episodes: int        # MPC episodes per model (Table 5.4: mean +- std)
+    transfer_rollouts: int       # rollouts x 30 steps of new evidence in Section 5.9 (thesis: 30)
+    on_policy_rounds: int        # plan-act-add-evidence rounds on CartPole (Chapter 6)
     # Repetitions
     seeds: tuple[int, ...]
 
@@ -84,7 +89,8 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
         joint_batch_size=64, joint_seeds=(0,),
         cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
-        mm_planning_evidence=100,
+        mm_planning_evidence=100, mm_candidates=10, mm_iterations=2, control_episodes=1,
+        transfer_rollouts=4, on_policy_rounds=1,
         seeds=(0,),
     ),
     "cpu": Budget(
@@ -97,7 +103,8 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=100, joint_transitions=30, joint_epochs=150, gp_evidence=1000,
         joint_batch_size=256, joint_seeds=(1, 2),
         cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,
-        mm_planning_evidence=200,
+        mm_planning_evidence=200, mm_candidates=100, mm_iterations=5, control_episodes=5,
+        transfer_rollouts=30, on_policy_rounds=4,
         seeds=(1, 2, 3),
     ),
     "full": Budget(
@@ -110,7 +117,8 @@ BUDGETS: dict[str, Budget] = {
         joint_sequences=500, joint_transitions=30, joint_epochs=3000, gp_evidence=2000,
         joint_batch_size=512, joint_seeds=(1, 2, 3, 4, 5, 6, 7, 8),
         cem_horizon=20, cem_iterations=10, cem_candidates=10000, cem_elites=100,
-        control_steps=100, mm_planning_evidence=1000,
+        control_steps=100, mm_planning_evidence=1000, mm_candidates=1000, mm_iterations=10,
+        control_episodes=5, transfer_rollouts=30, on_policy_rounds=8,
         seeds=(1, 2, 3, 4, 5),
     ),
 }

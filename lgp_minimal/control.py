@@ -21,8 +21,8 @@ from tqdm.auto import tqdm
 
 from .data import stack_frames
 from .nets import RewardMLP
-from .planning import cem
-from .propagation import mean_propagation
+from .planning import cem, sigma_point_expectation
+from .propagation import mean_propagation, moment_matching_propagation
 
 
 def train_reward_model(states, actions, rewards, max_epochs: int = 500, batch_size: int = 256,
@@ -75,35 +75,71 @@ def train_reward_model(states, actions, rewards, max_epochs: int = 500, batch_si
     return model, out
 
 
-def planned_return(model, reward, s0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+def planned_return(model, reward, s0: torch.Tensor, actions: torch.Tensor,
+                   dtype: torch.dtype | None = None) -> torch.Tensor:
     """Predicted return of action sequences (J, H, A) from the belief s0 (S,) under mean
     propagation: sum_t r(s_t, a_t) with s_0 = s0 and s_1.. predicted (rewards of the state before
-    each step, as the environments compute them)."""
+    each step, as the environments compute them). ``dtype``: of the GP's mean computation
+    (float32 is about 1.6 times faster and changes predictions by about 1e-5)."""
     J, H, _ = actions.shape
     start = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
     with torch.no_grad():
-        future = mean_propagation(model, start, actions)                    # (J, H, S)
+        future = mean_propagation(model, start, actions, dtype=dtype)      # (J, H, S)
         states = torch.cat([start[:, None], future[:, :-1]], 1)             # s_0 .. s_{H-1}
         return torch.as_tensor(reward(states, actions), dtype=torch.float64).sum(-1)
 
 
+def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
+                            actions: torch.Tensor) -> torch.Tensor:
+    """Expected return of action sequences (J, H, A) under moment matching (Section 4.6.2):
+    the Gaussian belief N(s0 (S,), cov0 (S, S)) is carried through the GP dynamics exactly in its
+    first two moments, and each step's reward is averaged over the belief with sigma points
+    (``planning.sigma_point_expectation``), so any reward (true or learned) can be used."""
+    J, H, _ = actions.shape
+    gp_model = getattr(model, "gp_dynamics", model)                         # latent or physical
+    mean0 = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
+    P0 = torch.as_tensor(cov0, dtype=torch.float64).expand(J, -1, -1)
+    with torch.no_grad():
+        means, covs = moment_matching_propagation(gp_model, mean0, P0, actions)
+        means = torch.cat([mean0[:, None], means[:, :-1]], 1)                # beliefs at 0 .. H-1
+        covs = torch.cat([P0[:, None], covs[:, :-1]], 1)
+        per_point = lambda s: reward(s, actions.expand(s.shape[0], *actions.shape))
+        return sigma_point_expectation(per_point, means, covs).sum(-1)
+
+
+PROPAGATIONS = ("mean", "moment_matching")
+
+
 def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int, candidates: int,
                 elites: int, latent: bool = False, start="hanging", seed: int = 0,
-                progress: bool = True) -> dict:
+                action_repeat: int = 1, propagation: str = "mean", belief_cov: float = 1e-4,
+                dtype: torch.dtype | None = None, progress: bool = True) -> dict:
     """Closed-loop control (Section 4.7.3): re-plan with CEM at every step.
 
     Args:
-        env: an ``lgp`` environment (``gymnasium.make(...)``); it is reset with ``start``.
-        model: ``predict_mean(states, actions)`` in its own state space: ``GPDynamics`` on the
-            observed state encoding, or ``LatentGPDynamics`` with ``latent=True``.
+        env: an ``lgp`` environment (``gymnasium.make(...)``); it is reset with ``start`` (a start
+            name or a physical state).
+        model: ``predict_mean(states, actions)`` in its own state space: ``GPDynamics`` or
+            ``true_dynamics.TrueDynamics`` on the observed state encoding, or ``LatentGPDynamics``
+            with ``latent=True`` (the belief is then the encoding of the last two frames).
         reward: callable (states (..., S), actions (..., A)) -> (...,) in the model's space (the
-            true reward function or a ``RewardMLP``).
-        steps: actions applied in the environment (Table 5.4: 100).
+            true reward, ``true_dynamics.observed_reward``, or a ``RewardMLP``).
+        steps: model steps; each applies the action ``action_repeat`` times in the environment
+            (the model's time step: 3 for the CartPole models of Section 5.7.2) and sums the rewards.
+        propagation: "mean" (Section 4.6.1, the thesis's) or "moment_matching" (the expected return
+            under a Gaussian belief with covariance ``belief_cov`` * I at the current state;
+            GP models only).
+        dtype: of the GP's mean computation in the planner (None: the model's float64).
     Returns:
-        ``states`` (steps + 1, P) physical states, ``actions`` (steps, A), ``rewards`` (steps,),
-        ``return``, ``beliefs`` (steps, S) the model's states at each step, ``plans`` (steps, H, S)
-        the predicted trajectories of the chosen plans, ``plan_time_s`` per step.
+        ``states`` (steps + 1, P) physical states, ``frames`` (steps + 2, H, W, 3) the frames seen
+        (frame 0 is i_{-1}), ``actions`` (steps, A), ``rewards`` (steps,), ``return``, ``beliefs``
+        (steps, S) the model's states at each step, ``plans`` (steps, H, S) the predicted
+        trajectories of the chosen plans, ``plan_time_s`` per step.
     """
+    if propagation not in PROPAGATIONS:
+        raise ValueError(f"propagation must be one of {PROPAGATIONS}, got {propagation!r}")
+    if not (isinstance(action_repeat, int) and action_repeat >= 1) or steps < 1:
+        raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
     base = env.unwrapped
     low, high = float(base.action_space.low[0]), float(base.action_space.high[0])
     A = base.action_space.shape[0]
@@ -118,12 +154,19 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
             belief = model.encode(torch.from_numpy(obs))[0].to(torch.float64)
         else:
             belief = torch.as_tensor(base.observe(base.state), dtype=torch.float64)
-        plan = cem(lambda a: planned_return(model, reward, belief, a), horizon, A, (low, high),
-                   iterations, candidates, elites, seed=seed * 100003 + t)
+        if propagation == "mean":
+            objective = lambda a: planned_return(model, reward, belief, a, dtype=dtype)
+        else:
+            cov = belief_cov * torch.eye(belief.shape[0], dtype=torch.float64)
+            objective = lambda a: expected_planned_return(model, reward, belief, cov, a)
+        plan = cem(objective, horizon, A, (low, high), iterations, candidates, elites,
+                   seed=seed * 100003 + t)
         with torch.no_grad():
             predicted = mean_propagation(model, belief[None], plan[None])[0]
         action = plan[0].numpy().astype(np.float32)
-        _, r, *_ = base.step(action)
+        r = 0.0
+        for _ in range(action_repeat):
+            r += base.step(action)[1]
         out["plan_time_s"].append(time.perf_counter() - t0)
         states.append(base.state.copy())
         frames.append(base.render_states(base.state[None])[0])
@@ -132,5 +175,47 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
             out[k].append(v)
     result = {k: np.asarray(v) for k, v in out.items()}
     result["states"] = np.asarray(states)
+    result["frames"] = np.asarray(frames)
     result["return"] = float(result["rewards"].sum())
     return result
+
+
+def observed_transitions(env, model, episode: dict, latent: bool = False):
+    """The transitions an episode of :func:`mpc_episode` visited, in the model's state space:
+    (states (T, S), actions (T, A), next states (T, S)) as float64, from the observed encoding of
+    the physical states or, for a latent model, the encodings of the frames it saw."""
+    if latent:
+        obs = stack_frames(episode["frames"][None].astype(np.float32) / 255.0)[0]  # (T + 1, 6, H, W)
+        s = model.encode(torch.from_numpy(obs)).to(torch.float64)
+    else:
+        s = torch.as_tensor(env.unwrapped.observe(episode["states"]), dtype=torch.float64)
+    a = torch.as_tensor(episode["actions"], dtype=torch.float64)
+    return s[:-1], a, s[1:]
+
+
+def on_policy_mpc(env, model, reward, rounds: int, steps: int, *, latent: bool = False,
+                  refit_iterations: int = 0, seed: int = 0, progress: bool = True,
+                  **mpc_kwargs) -> list[dict]:
+    """Chapter 6's on-policy data collection: plan and act with MPC, add the executed transitions
+    to the GP's evidence, optionally refit the hyperparameters on all evidence, repeat.
+
+    ``model`` (a ``GPDynamics``, or a ``LatentGPDynamics`` with ``latent=True``, whose networks
+    stay fixed) is changed in place. Returns the episodes of :func:`mpc_episode` in order; each
+    has ``evidence`` (the GP's evidence size while it was planned).
+    """
+    if rounds < 1:
+        raise ValueError(f"rounds must be >= 1, got {rounds}")
+    dynamics = model.gp_dynamics if latent else model
+    episodes = []
+    for k in tqdm(range(rounds), desc="on-policy rounds", disable=not progress, leave=False):
+        episode = mpc_episode(env, model, reward, steps, latent=latent, seed=seed + k,
+                              progress=progress, **mpc_kwargs)
+        episode["evidence"] = int(dynamics.gp.train_x.shape[0])
+        episodes.append(episode)
+        dynamics.extend_data(*observed_transitions(env, model, episode, latent))
+        if refit_iterations:
+            gp = dynamics.gp
+            S = dynamics.state_dim
+            dynamics.fit(gp.train_x[:, :S], gp.train_x[:, S:], gp.train_y,
+                         iterations=refit_iterations, progress=False)
+    return episodes

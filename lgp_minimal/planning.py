@@ -6,7 +6,8 @@ objective, refit mean and variance to the K best (Eq. 4.7.5), repeat I times, re
 
 ``expected_saturating_reward`` is the closed-form expectation of PILCO's saturating reward
 exp(-1/2 (s - s*)^T W (s - s*)) under a Gaussian state belief, which makes the expected return of
-a moment-matched rollout (Section 4.6.2) an exact objective for CEM.
+a moment-matched rollout (Section 4.6.2) an exact objective for CEM; ``sigma_point_expectation``
+averages any reward (the true one, a learned one) over a Gaussian belief (the unscented transform).
 
 Thesis: Sections 4.7.2, 4.7.3, Algorithm 1; Deisenroth and Rasmussen (2011) for the reward.
 """
@@ -71,3 +72,22 @@ def expected_saturating_reward(mean: torch.Tensor, cov: torch.Tensor, target: to
     d = (mean - target).unsqueeze(-1)                                       # (..., S, 1)
     inner = (d.mT @ weight @ torch.linalg.solve(A, d)).squeeze(-1).squeeze(-1)
     return torch.exp(-0.5 * inner) / torch.sqrt(torch.linalg.det(A))
+
+
+def sigma_point_expectation(fn, mean: torch.Tensor, cov: torch.Tensor) -> torch.Tensor:
+    """E[fn(s)] for s ~ N(mean (..., S), cov (..., S, S)) with 2S symmetric sigma points.
+
+    The points are mean +- sqrt(S) * c_i with c_i the columns of a square root of cov (from its
+    eigen-decomposition, negative eigenvalues clipped to 0), each of weight 1 / (2S): the
+    unscented transform with kappa = 0, exact for polynomials of degree <= 3 in s (so for the
+    quadratic Pendulum cost in the state encoding up to the angle's nonlinearity). ``fn`` maps
+    states (2S, ..., S) to values (2S, ...); returns (...). With cov = 0 it is fn(mean).
+    """
+    S = mean.shape[-1]
+    if cov.shape != (*mean.shape, S):
+        raise ValueError(f"cov must be {(*mean.shape, S)} for mean {tuple(mean.shape)}, got {tuple(cov.shape)}")
+    evals, evecs = torch.linalg.eigh(cov)
+    root = evecs * evals.clamp(min=0.0).sqrt().unsqueeze(-2)               # (..., S, S), columns
+    offsets = (S ** 0.5) * root.movedim(-1, 0)                              # (S, ..., S)
+    points = torch.cat([mean + offsets, mean - offsets], 0)                 # (2S, ..., S)
+    return torch.as_tensor(fn(points), dtype=mean.dtype).mean(0)

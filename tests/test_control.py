@@ -70,3 +70,72 @@ def test_an_mpc_episode_runs_and_beats_doing_nothing(pendulum_gp):
     assert out["return"] == pytest.approx(out["rewards"].sum())
     # hanging still is already near the bottom's reward: planning must at least not lose much more
     assert np.isfinite(out["return"]) and out["return"] > idle - 12 * 2.0
+
+
+def test_sigma_point_expectation_is_exact_for_cubics_and_matches_monte_carlo():
+    from lgp_minimal.planning import sigma_point_expectation
+    g = torch.Generator().manual_seed(0)
+    mean = torch.randn(4, 3, generator=g, dtype=torch.float64)
+    A = 0.5 * torch.randn(4, 3, 3, generator=g, dtype=torch.float64)
+    cov = A @ A.mT
+    cubic = lambda s: s[..., 0] ** 3 + s[..., 1] * s[..., 2] + 2 * s[..., 2] ** 2
+    value = sigma_point_expectation(cubic, mean, cov)
+    m, C = mean, cov                       # E[x^3] = m^3 + 3 m v, E[y z] = m_y m_z + C_yz
+    exact = m[:, 0] ** 3 + 3 * m[:, 0] * C[:, 0, 0] + m[:, 1] * m[:, 2] + C[:, 1, 2] + 2 * (m[:, 2] ** 2 + C[:, 2, 2])
+    torch.testing.assert_close(value, exact)
+    torch.testing.assert_close(sigma_point_expectation(cubic, mean, torch.zeros_like(cov)), cubic(mean))
+    with pytest.raises(ValueError, match="cov must be"):
+        sigma_point_expectation(cubic, mean, cov[:, :2, :2])
+
+
+def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top():
+    from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
+    env = gymnasium.make("lgp/Pendulum-v0")
+    out = mpc_episode(env, TrueDynamics(env), observed_reward(env), steps=6, horizon=8, iterations=3,
+                      candidates=200, elites=20, seed=0, action_repeat=2, progress=False)
+    assert out["states"].shape == (7, 2) and out["frames"].shape == (8, 64, 64, 3)
+    # each model step applied its action twice: replay the actions in a fresh environment
+    base = env.unwrapped
+    base.reset(seed=0, options={"start": "hanging"})
+    total = 0.0
+    for a in out["actions"]:
+        total += base.step(a)[1] + base.step(a)[1]
+    np.testing.assert_allclose(base.state, out["states"][-1])
+    assert total == pytest.approx(out["return"])
+    with pytest.raises(ValueError, match="propagation"):
+        mpc_episode(env, TrueDynamics(env), observed_reward(env), 2, horizon=2, iterations=1,
+                    candidates=4, elites=2, propagation="particles")
+
+
+def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp):
+    import copy
+
+    from lgp_minimal.control import expected_planned_return, on_policy_mpc
+    from lgp_minimal.true_dynamics import observed_reward
+    env = gymnasium.make("lgp/Pendulum-v0")
+    reward = observed_reward(env)
+    s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
+    actions = torch.tensor([[[0.5], [1.0]], [[-2.0], [0.0]]], dtype=torch.float64)     # (J=2, H=2, 1)
+    # from a point belief, step 1's belief is the GP's predictive N(mean, diag(var)) exactly; with a
+    # quadratic reward the sigma points are exact, so only the Monte-Carlo error remains
+    quadratic = lambda s, a: -((s[..., 0] - 1) ** 2 + s[..., 1] ** 2 + 0.1 * s[..., 2] ** 2 + 0.001 * a[..., 0] ** 2)
+    value = expected_planned_return(pendulum_gp, quadratic, s0, torch.zeros(3, 3, dtype=torch.float64), actions)
+    mu, var = pendulum_gp.predict(s0.expand(2, 3), actions[:, 0])
+    mc = torch.randn(200_000, 2, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    samples = quadratic(mu + var.sqrt() * mc, actions[:, 1].expand(200_000, 2, 1))
+    expected = quadratic(s0.expand(2, 3), actions[:, 0]) + samples.mean(0)
+    assert ((value - expected).abs() < 4 * samples.std(0) / 200_000**0.5 + 1e-9).all()
+    out = mpc_episode(env, pendulum_gp, reward, steps=3, horizon=4, iterations=2, candidates=20,
+                      elites=5, propagation="moment_matching", progress=False)
+    assert np.isfinite(out["return"]) and out["plans"].shape == (3, 4, 3)
+    model = copy.deepcopy(pendulum_gp)
+    n0 = model.gp.train_x.shape[0]
+    episodes = on_policy_mpc(env, model, reward, rounds=2, steps=5, horizon=4, iterations=2,
+                             candidates=20, elites=5, refit_iterations=2, progress=False)
+    assert [e["evidence"] for e in episodes] == [n0, n0 + 5]
+    assert model.gp.train_x.shape[0] == n0 + 10
+    # the added evidence is the episodes' own transitions
+    last = episodes[-1]
+    obs = env.unwrapped.observe(last["states"])
+    np.testing.assert_allclose(model.gp.train_x[-5:, :3].numpy(), obs[:-1], rtol=1e-6)
+    np.testing.assert_allclose(model.gp.train_y[-5:].numpy(), obs[1:], rtol=1e-6)

@@ -1,0 +1,79 @@
+"""Benchmark: one CEM action (Algorithm 1) through GP mean propagation, Section 5.8's planner.
+
+J = 1000 candidates, H = 20, I = 10, K = 100 on the Pendulum GP dynamics model (3 states, 1
+action) with N = 1000 evidence points, from the hanging start with the true reward. Measured in
+one run, median of --repeats actions each:
+
+- plain batched: every step through ``GP.predict`` (the posterior mean and variance with the
+  solves and checks of the general path), as one would write it first;
+- fast float64: ``GPDynamics.predict_mean`` (cached scaled inputs and alpha, one batched matmul,
+  one exp, one matmul per step);
+- fast float32: the same in float32 (what the ``cpu`` chapters use).
+
+    python benchmarks/cem_action.py [--repeats 5]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium
+import torch
+
+import lgp_minimal.envs  # noqa: F401
+from lgp_minimal.control import planned_return
+from lgp_minimal.data import collect_rollouts
+from lgp_minimal.dynamics import GPDynamics, transitions
+from lgp_minimal.planning import cem
+from lgp_minimal.true_dynamics import observed_reward
+
+
+class Plain:
+    """Mean propagation through the general ``predict`` (mean and variance)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def predict_mean(self, states, actions, dtype=None):
+        with torch.no_grad():
+            return self.model.predict(states, actions)[0]
+
+
+class Fast:
+    def __init__(self, model, dtype):
+        self.model, self.dtype = model, dtype
+
+    def predict_mean(self, states, actions, dtype=None):
+        return self.model.predict_mean(states, actions, dtype=self.dtype)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    data = collect_rollouts("lgp/Pendulum-v0", 20, 50, seed=0, progress=False)   # 1000 transitions
+    model = GPDynamics(3, 1)
+    model.fit(*transitions(data.states, data.actions), iterations=50, progress=False)
+    reward = observed_reward(gymnasium.make("lgp/Pendulum-v0"))
+    s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
+    print(f"N={model.gp.train_x.shape[0]}, J=1000, H=20, I=10, K=100, torch threads "
+          f"{torch.get_num_threads()}, median of {args.repeats} actions")
+    plans = {}
+    for name, m in [("plain batched (GP.predict, float64)", Plain(model)),
+                    ("fast predict_mean float64", Fast(model, torch.float64)),
+                    ("fast predict_mean float32", Fast(model, torch.float32))]:
+        times = []
+        for rep in range(args.repeats):
+            t0 = time.perf_counter()
+            plans[name] = cem(lambda a: planned_return(m, reward, s0, a), 20, 1, (-2.0, 2.0), 10,
+                              1000, 100, seed=rep)
+            times.append(time.perf_counter() - t0)
+        print(f"{name:40s} {statistics.median(times):7.3f} s per action")
+    first = list(plans.values())
+    print(f"max |first action| difference between the three plans (same seed): "
+          f"{max((p[0] - first[0][0]).abs().item() for p in first):.2e}")
+
+
+if __name__ == "__main__":
+    main()
