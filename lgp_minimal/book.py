@@ -7,6 +7,8 @@
     build/html/<chapter>.html         one page per chapter
     build/html/index.html             the chapter list and the results summary
     build/results/<chapter>.json      the numbers each chapter recorded (lgp_minimal.results)
+    build/results/SUMMARY.md          every recorded number beside the thesis's, with its budget
+                                      and the chapter's wall time (also for chapters built earlier)
 
 A failing cell is reported with its chapter, cell number and error; the other chapters still run
 and the command exits non-zero.
@@ -152,6 +154,23 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;te
 """)
 
 
+def _md(v) -> str:
+    return "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/")
+
+
+def write_summary(results: list[dict], target: Path) -> None:
+    """SUMMARY.md: the chapters' budgets and wall times, then every row beside the thesis."""
+    lines = ["# Results summary", "", "| chapter | budget | wall time (s) | written |", "|---|---|---|---|"]
+    lines += [f"| {r['chapter']} | {r['budget']} | {r['wall_time_s']:.0f} | {r.get('written', '')} |" for r in results]
+    total = sum(r["wall_time_s"] for r in results)
+    lines += [f"| total | | {total:.0f} | |", "", "| chapter | quantity | ours | thesis | budget | note |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
+              f"{r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text("\n".join(lines) + "\n")
+
+
 def build_book(budget_name: str | None = None, only: list[str] | None = None,
                book_dir: Path | None = None, build_dir: Path | None = None,
                timeout: int = 3600) -> int:
@@ -170,6 +189,7 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
         status = "ok" if run.error is None else f"FAILED in {run.error}"
         tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
     write_index(runs, load_results(results_dir), budget.name, build_dir / "html" / "index.html")
+    write_summary(load_results(results_dir), results_dir / "SUMMARY.md")
     print(f"Pages: {build_dir / 'html' / 'index.html'}")
     failed = [r for r in runs if r.error is not None]
     for r in failed:

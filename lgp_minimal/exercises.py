@@ -26,6 +26,7 @@ from .exercise_generation import generate_exercises, make_exercise, strip_soluti
 from .exercise_compare import DT, _compare, _tensor
 from .exercises_latent import (check_logistic_lr, check_reparametrize, check_sod_terms,
                                check_vae_loss)
+from .exercises_planning import check_cem_refit, check_mpc_loop
 from .gp import GP
 from .kernels import rbf
 
@@ -284,4 +285,5 @@ def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -
 __all__ = ["check_rbf", "check_posterior", "check_mll", "check_stack_frames", "check_cartpole_reward",
            "check_dynamics_mean", "check_mean_propagation", "check_mm_mean",
            "check_reparametrize", "check_vae_loss", "check_sod_terms", "check_logistic_lr",
+           "check_cem_refit", "check_mpc_loop",
            "make_exercise", "generate_exercises", "strip_solutions"]

@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from .budget import Budget
 from .checkpoint import load_checkpoint, save_checkpoint
-from .data import Rollouts, collect_rollouts
+from .data import Rollouts, cache_dir, collect_rollouts
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
@@ -226,3 +226,34 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
     history = {k: np.asarray(v) for k, v in state["history"].items()}
     history["best_epoch"] = state["best_epoch"]
     return model, history
+
+
+JOINT_AUTOENCODER = {"lgp/Pendulum-v0": "AE", "lgp/CartPole-v0": "VAE"}   # Section 5.7.1's choice
+BOOK_PREDICTION = 1.0          # the weight of the one-step prediction term in the book's joint model
+
+
+def joint_checkpoint(env_id: str, budget: Budget, tag: str, seed: int) -> Path:
+    """Where a joint model of the Section 5.7 chapter is cached (``tag`` names the variant, e.g.
+    "mll-pred-warm"); deleting the file retrains it."""
+    name = (f"{env_id.split('/')[-1]}-joint-{tag}-w{budget.ae_width}-n{budget.joint_sequences}"
+            f"-b{budget.joint_batch_size}-ev{budget.gp_evidence}-e{budget.joint_epochs}-seed{seed}-v1.pt")
+    return cache_dir() / "models" / name
+
+
+def book_joint_model(env_id: str, budget: Budget, seed: int, progress: bool = True):
+    """The joint model the Section 5.7 chapter selects, for the control and transfer chapters:
+    MLL objective with the one-step prediction term, warm-started from the Section 5.5 AE
+    (Pendulum) or VAE (CartPole) of seed ``budget.ae_seeds[0]``, on ``joint_data(env_id, budget,
+    seed=0)``. Loaded from its checkpoint when the chapter has trained it (else trained now).
+    Returns (model, history, (train, val, test))."""
+    from .representation import representation_data, train_variant
+
+    splits = joint_data(env_id, budget, seed=0, progress=progress)
+    autoencoder, _ = train_variant(env_id, JOINT_AUTOENCODER[env_id],
+                                   representation_data(env_id, budget, seed=0), budget,
+                                   seed=budget.ae_seeds[0])
+    model, history = train_joint(env_id, splits[0], splits[1], budget, seed=seed, init_from=autoencoder,
+                                 prediction=BOOK_PREDICTION,
+                                 checkpoint=joint_checkpoint(env_id, budget, "mll-pred-warm", seed),
+                                 progress=progress)
+    return model, history, splits

@@ -24,6 +24,8 @@ def test_book_builds_the_gp_chapter(tmp_path):
     assert page.count("image/png") >= 6                                     # the figures
     record = json.loads((tmp_path / "results" / "03_3_gaussian_processes.json").read_text())
     assert record["budget"] == "ci" and record["rows"]
+    summary = (tmp_path / "results" / "SUMMARY.md").read_text()
+    assert "| 03_3_gaussian_processes | ci |" in summary and "0.5043" in summary
     executed = nbformat.read(tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb", 4)
     assert not [o for c in executed.cells for o in c.get("outputs", []) if o.output_type == "error"]
 

@@ -243,3 +243,36 @@ def test_latent_checkers_accept_the_library_and_explain_mistakes():
             k = math.log(eta_star / eta0 - 1) / (E * eta_star)
             return eta_star * eta0 / (eta0 + (eta_star - eta0) * math.exp(-k * t))
         check_logistic_lr(no_eta_star)
+
+
+def test_planning_checkers_accept_the_library_and_explain_mistakes():
+    import numpy as np
+
+    from lgp_minimal.exercises import check_cem_refit, check_mpc_loop
+    from lgp_minimal.planning import cem_refit
+
+    check_cem_refit(cem_refit)
+    with pytest.raises(AssertionError, match="1 / \\(K - 1\\)"):
+        check_cem_refit(lambda a, r, K: (cem_refit(a, r, K)[0], a[torch.topk(r, K).indices].std(0)))
+    with pytest.raises(AssertionError, match="lowest returns"):
+        check_cem_refit(lambda a, r, K: cem_refit(a, -r, K))
+
+    def loop(env, plan, steps, which=0, replan=True):
+        base = env.unwrapped
+        base.reset(seed=0, options={"start": "hanging"})
+        states, actions, rewards = [base.state.copy()], [], []
+        first = None
+        for t in range(steps):
+            if replan or first is None:
+                first = plan(torch.as_tensor(base.observe(base.state), dtype=torch.float64), t)
+            a = first[which if replan else t].numpy().astype(np.float32)
+            rewards.append(base.step(a)[1])
+            actions.append(a)
+            states.append(base.state.copy())
+        return np.array(states), np.array(actions), np.array(rewards)
+
+    check_mpc_loop(loop)
+    with pytest.raises(AssertionError, match="open-loop"):
+        check_mpc_loop(lambda e, p, s: loop(e, p, min(s, 6), replan=False))
+    with pytest.raises(AssertionError, match="last action"):
+        check_mpc_loop(lambda e, p, s: loop(e, p, s, which=-1))
