@@ -30,6 +30,7 @@ bench: $(BIN)/.installed
 	$(BIN)/python benchmarks/mll_step.py
 	$(BIN)/python benchmarks/predict_mean.py
 	$(BIN)/python benchmarks/moment_matching.py
+	$(BIN)/python benchmarks/cem_action.py
 
 ## make jupyter: open the chapters in JupyterLab
 jupyter: $(BIN)/.installed

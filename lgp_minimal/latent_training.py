@@ -80,16 +80,18 @@ def one_step_image_error(model: LatentGPDynamics, obs: torch.Tensor, actions, fr
     return float(frame_sse(decoded, frames[:, 2:].reshape(n * T, *frames.shape[2:])).mean())
 
 
-def train_separate(env_id: str, autoencoder, budget: Budget, seed: int = 0,
+def train_separate(env_id: str, autoencoder, budget: Budget, seed: int = 0, action_repeat: int = 1,
                    progress: bool = True) -> tuple[LatentGPDynamics, dict, Rollouts]:
     """Section 5.7.1: a GP on the fixed latents of ``autoencoder`` (its encoder's mean).
 
     Fits on ``dynamics_rollouts`` x ``dynamics_length`` random rollouts (15 x 75 in the thesis)
     for ``dynamics_iterations`` Adam steps (lr 0.1), recording the 1-step latent RMSE on 5
-    further rollouts. Returns the model, the GP's history and the training rollouts.
+    further rollouts. ``action_repeat``: of those rollouts, i.e. the GP's time step (the
+    autoencoder itself is unchanged; 3 compares with the CartPole joint model on its own terms).
+    Returns the model, the GP's history and the training rollouts.
     """
     data = collect_rollouts(env_id, budget.dynamics_rollouts + 5, budget.dynamics_length,
-                            seed=1000 + seed, progress=progress)
+                            seed=1000 + seed, action_repeat=action_repeat, progress=progress)
     train, val = data.split(budget.dynamics_rollouts, 5)
     model = LatentGPDynamics(autoencoder.encoder, autoencoder.decoder,
                              GPDynamics(autoencoder.encoder.latent_dim, train.actions.shape[-1]))
