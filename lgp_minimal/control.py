@@ -7,7 +7,10 @@ keeping the best epoch (Section 5.8).
 ``mpc_episode`` closes the loop in a real environment: at every step it forms the belief from what
 the model may see (the physical state for a model on states, the encoding of the last two frames
 for a latent model), plans an action sequence with CEM (Algorithm 1) on the model's predicted
-return under mean propagation (Section 4.6.1), applies the first action, and re-plans.
+return under mean propagation (Section 4.6.1) or, beyond the thesis, on the expected return under
+moment matching (Section 4.6.2, ``expected_planned_return``), applies the first action, and
+re-plans. ``on_policy_mpc`` is Chapter 6's proposal: repeat episodes, adding what each one
+visited to the GP's evidence.
 """
 from __future__ import annotations
 
@@ -138,6 +141,8 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
     """
     if propagation not in PROPAGATIONS:
         raise ValueError(f"propagation must be one of {PROPAGATIONS}, got {propagation!r}")
+    if not (np.isfinite(belief_cov) and belief_cov >= 0):
+        raise ValueError(f"belief_cov must be a number >= 0 (the belief's variance), got {belief_cov!r}")
     if not (isinstance(action_repeat, int) and action_repeat >= 1) or steps < 1:
         raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
     base = env.unwrapped
