@@ -49,19 +49,28 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_
         returns = torch.as_tensor(objective(actions), dtype=torch.float64)  # line 4, (J,)
         if returns.shape != (candidates,):
             raise ValueError(f"objective must return ({candidates},) returns, got {tuple(returns.shape)}")
-        mean, std = cem_refit(actions, returns, elites)                      # lines 5-7
+        best = _elite_indices(returns, elites)                              # line 5
+        mean, std = _refit(actions[best])                                   # lines 6-7
         if history is not None:
-            history.append(torch.topk(torch.nan_to_num(returns, nan=-torch.inf), elites).values.mean().item())
+            history.append(returns[best].mean().item())
     return mean                                                             # line 9
+
+
+def _elite_indices(returns: torch.Tensor, elites: int) -> torch.Tensor:
+    """Indices of the ``elites`` highest returns (NaN counts as worst)."""
+    return torch.topk(torch.nan_to_num(returns, nan=-torch.inf), elites).indices
+
+
+def _refit(top: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eq. (4.7.5) for elites (K, H, A): their mean and standard deviation with 1 / K."""
+    return top.mean(0), top.std(0, unbiased=False)
 
 
 def cem_refit(actions: torch.Tensor, returns: torch.Tensor, elites: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Lines 5-7 of Algorithm 1: the K = ``elites`` candidates (J, H, A) with the highest
     ``returns`` (J,) (NaN counts as worst), and the Gaussian closest to them in cross entropy,
     Eq. (4.7.5): their mean and their standard deviation with 1 / K (not 1 / (K - 1)), (H, A) each."""
-    best = torch.topk(torch.nan_to_num(returns, nan=-torch.inf), elites).indices
-    top = actions[best]                                                     # (K, H, A)
-    return top.mean(0), top.std(0, unbiased=False)
+    return _refit(actions[_elite_indices(returns, elites)])
 
 
 def expected_saturating_reward(mean: torch.Tensor, cov: torch.Tensor, target: torch.Tensor,

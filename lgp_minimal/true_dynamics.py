@@ -32,10 +32,16 @@ def _angle_normalize(theta: torch.Tensor) -> torch.Tensor:
 
 
 class TrueDynamics:
-    """The simulator of ``env`` as a deterministic model: ``predict_mean`` (B, S), (B, A) -> (B, S)."""
+    """The simulator of ``env`` as a deterministic model: ``predict_mean`` (B, S), (B, A) -> (B, S).
 
-    def __init__(self, env):
+    ``action_repeat``: environment steps per model step, each with the same action (the time
+    step of the CartPole models of Section 5.7.2 is 3)."""
+
+    def __init__(self, env, action_repeat: int = 1):
         self.env = _unwrap(env)
+        if not (isinstance(action_repeat, int) and action_repeat >= 1):
+            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        self.action_repeat = action_repeat
         self.state_dim = 3 if isinstance(self.env, PendulumEnv) else 5
         self.action_dim = 1
 
@@ -45,6 +51,11 @@ class TrueDynamics:
         if s.dim() != 2 or s.shape[-1] != self.state_dim or a.shape != (s.shape[0], 1):
             raise ValueError(f"states must be (B, {self.state_dim}) and actions (B, 1); got "
                              f"{tuple(s.shape)} and {tuple(a.shape)}")
+        for _ in range(self.action_repeat):
+            s = self._step(s, a)
+        return s
+
+    def _step(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         e = self.env
         u = a[:, 0]
         if isinstance(e, PendulumEnv):

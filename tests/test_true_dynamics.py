@@ -42,3 +42,14 @@ def test_true_dynamics_batches_and_checks_shapes():
         model.predict_mean(torch.zeros(2, 2), torch.zeros(2, 1))
     with pytest.raises(TypeError, match="Pendulum or CartPole"):
         TrueDynamics(gymnasium.make("CartPole-v1"))
+
+
+def test_action_repeat_steps_the_simulator_several_times():
+    env = gymnasium.make("lgp/CartPole-v0")
+    s = torch.tensor([[0.1, 0.2, 0.9, 0.1, -0.3]], dtype=torch.float64)
+    a = torch.tensor([[3.0]], dtype=torch.float64)
+    once = TrueDynamics(env)
+    thrice = once.predict_mean(once.predict_mean(once.predict_mean(s, a), a), a)
+    torch.testing.assert_close(TrueDynamics(env, action_repeat=3).predict_mean(s, a), thrice)
+    with pytest.raises(ValueError, match="action_repeat"):
+        TrueDynamics(env, action_repeat=0)
