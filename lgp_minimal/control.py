@@ -116,7 +116,8 @@ PROPAGATIONS = ("mean", "moment_matching")
 def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int, candidates: int,
                 elites: int, latent: bool = False, start="hanging", seed: int = 0,
                 action_repeat: int = 1, propagation: str = "mean", belief_cov: float = 1e-4,
-                dtype: torch.dtype | None = None, progress: bool = True) -> dict:
+                dtype: torch.dtype | None = None, warm_start: bool = False,
+                progress: bool = True) -> dict:
     """Closed-loop control (Section 4.7.3): re-plan with CEM at every step.
 
     Args:
@@ -133,6 +134,9 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
             under a Gaussian belief with covariance ``belief_cov`` * I at the current state;
             GP models only).
         dtype: of the GP's mean computation in the planner (None: the model's float64).
+        warm_start: start each step's CEM from the previous step's plan shifted by one step (its
+            last action 0) instead of from zeros (beyond the thesis's Algorithm 1, which starts
+            every step afresh); the sampling width still starts at 1.
     Returns:
         ``states`` (steps + 1, P) physical states, ``frames`` (steps + 2, H, W, 3) the frames seen
         (frame 0 is i_{-1}), ``actions`` (steps, A), ``rewards`` (steps,), ``return``, ``beliefs``
@@ -152,6 +156,7 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
     frames = [base.render_states(base.state[None])[0]] * 2                  # i_{-1} = i_0 at rest
     out = {k: [] for k in ("actions", "rewards", "beliefs", "plans", "plan_time_s")}
     states = [base.state.copy()]
+    plan = None
     for t in tqdm(range(steps), desc="MPC", disable=not progress, leave=False):
         t0 = time.perf_counter()
         if latent:
@@ -164,8 +169,9 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
         else:
             cov = belief_cov * torch.eye(belief.shape[0], dtype=torch.float64)
             objective = lambda a: expected_planned_return(model, reward, belief, cov, a)
+        init = torch.cat([plan[1:], plan.new_zeros(1, A)]) if warm_start and plan is not None else None
         plan = cem(objective, horizon, A, (low, high), iterations, candidates, elites,
-                   seed=seed * 100003 + t)
+                   seed=seed * 100003 + t, init_mean=init)
         with torch.no_grad():
             predicted = mean_propagation(model, belief[None], plan[None])[0]
         action = plan[0].numpy().astype(np.float32)

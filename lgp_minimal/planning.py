@@ -20,7 +20,8 @@ import torch
 
 def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_dim: int,
         action_bounds: tuple[float, float], iterations: int, candidates: int, elites: int,
-        seed: int | None = None, history: list | None = None) -> torch.Tensor:
+        seed: int | None = None, history: list | None = None,
+        init_mean: torch.Tensor | None = None) -> torch.Tensor:
     """Algorithm 1: the cross-entropy method over action sequences.
 
     Args:
@@ -28,6 +29,8 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_
         horizon: H. action_dim: A. action_bounds: (low, high), candidates are clipped to it.
         iterations: I. candidates: J. elites: K <= J. seed: for the candidate samples.
         history: if a list is given, the mean return of the elites is appended per iteration.
+        init_mean: (H, A) mean of f_0 instead of zeros (beyond Algorithm 1: MPC's warm start from
+            the previous step's plan, shifted by one step); f_0's standard deviation stays 1.
     Returns:
         the final mean action sequence (H, A).
     """
@@ -41,6 +44,12 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_
     g = torch.Generator().manual_seed(seed) if seed is not None else None
     # line 1: f_0 = N(0, I)
     mean = torch.zeros(horizon, action_dim, dtype=torch.float64)
+    if init_mean is not None:
+        init_mean = torch.as_tensor(init_mean, dtype=torch.float64)
+        if init_mean.shape != mean.shape or not torch.isfinite(init_mean).all():
+            raise ValueError(f"init_mean must be a finite ({horizon}, {action_dim}) action sequence, "
+                             f"got shape {tuple(init_mean.shape)}")
+        mean = init_mean.clone()
     std = torch.ones(horizon, action_dim, dtype=torch.float64)
     for _ in range(iterations):                                             # line 2
         # line 3: J candidates from f_{i-1}, clipped to the action bounds

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
+from lgp_minimal import planning
 from lgp_minimal.control import mpc_episode, planned_return, train_reward_model
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
@@ -139,3 +140,21 @@ def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp)
     obs = env.unwrapped.observe(last["states"])
     np.testing.assert_allclose(model.gp.train_x[-5:, :3].numpy(), obs[:-1], rtol=1e-6)
     np.testing.assert_allclose(model.gp.train_y[-5:].numpy(), obs[1:], rtol=1e-6)
+
+
+def test_warm_started_mpc_starts_each_plan_from_the_previous_one_shifted(pendulum_gp, monkeypatch):
+    import lgp_minimal.control as control
+    calls = []
+
+    def recording_cem(*args, init_mean=None, **kwargs):
+        plan = planning.cem(*args, init_mean=init_mean, **kwargs)
+        calls.append((init_mean, plan))
+        return plan
+    monkeypatch.setattr(control, "cem", recording_cem)
+    env = gymnasium.make("lgp/Pendulum-v0")
+    out = mpc_episode(env, pendulum_gp, observed_pendulum_reward, steps=4, horizon=5, iterations=2,
+                      candidates=40, elites=5, seed=0, warm_start=True, progress=False)
+    assert calls[0][0] is None and len(calls) == 4
+    for (_, previous), (init, _) in zip(calls, calls[1:]):
+        torch.testing.assert_close(init, torch.cat([previous[1:], torch.zeros(1, 1, dtype=previous.dtype)]))
+    assert np.isfinite(out["return"])

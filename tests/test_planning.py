@@ -50,3 +50,17 @@ def test_expected_saturating_reward_matches_monte_carlo():
     assert abs(value - r.mean()) < 4 * r.std() / 400_000**0.5
     at_mean = expected_saturating_reward(mean[None], torch.zeros(1, 3, 3, dtype=torch.float64), target, W)
     torch.testing.assert_close(at_mean[0], torch.exp(-0.5 * (mean - target) @ W @ (mean - target)))
+
+
+def test_cem_init_mean_shifts_the_first_sampling_distribution():
+    # one iteration with every candidate an elite: the plan is the mean of f_0's samples, so with the
+    # same seed (and no clipping) a warm start moves the plan by exactly the initial mean
+    init = torch.tensor([[0.7], [-0.3], [1.1]], dtype=torch.float64)
+    objective = lambda a: -a.square().sum((1, 2))
+    cold = cem(objective, 3, 1, (-10.0, 10.0), iterations=1, candidates=50, elites=50, seed=3)
+    warm = cem(objective, 3, 1, (-10.0, 10.0), iterations=1, candidates=50, elites=50, seed=3, init_mean=init)
+    torch.testing.assert_close(warm - cold, init, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="init_mean"):
+        cem(objective, 3, 1, (-1, 1), 1, 10, 5, init_mean=torch.zeros(2, 1))
+    with pytest.raises(ValueError, match="init_mean"):
+        cem(objective, 3, 1, (-1, 1), 1, 10, 5, init_mean=torch.full((3, 1), float("nan")))
