@@ -166,6 +166,13 @@ class LatentGPDynamics(nn.Module):
         self.encoder.eval()
         return in_batches(mean, torch.as_tensor(obs), batch_size)
 
+    def encode_rollouts(self, rollouts) -> torch.Tensor:
+        """Encodings of the observations o_0 .. o_{T-1} of ``rollouts`` (n, T + 1, 6, 64, 64), the
+        states at which its actions were taken and its rewards received: (n * T, J), in the order
+        of ``rollouts.actions.reshape(-1, A)`` and ``rollouts.rewards.reshape(-1)``."""
+        obs = torch.as_tensor(rollouts.observations)[:, :-1]
+        return self.encode(obs.reshape(-1, *obs.shape[2:]))
+
     def decode(self, states, batch_size: int = 256) -> torch.Tensor:
         """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, J), no grad."""
         self.decoder.eval()

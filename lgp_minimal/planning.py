@@ -42,7 +42,7 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_
     if not low < high:
         raise ValueError(f"action_bounds must be (low, high) with low < high, got {action_bounds}")
     g = torch.Generator().manual_seed(seed) if seed is not None else None
-    # line 1: f_0 = N(0, I)
+    # line 1: f_0 = N(0, I) (or N(init_mean, I), a warm start)
     mean = torch.zeros(horizon, action_dim, dtype=torch.float64)
     if init_mean is not None:
         init_mean = torch.as_tensor(init_mean, dtype=torch.float64)

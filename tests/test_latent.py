@@ -155,3 +155,12 @@ def test_prediction_term_decodes_the_gp_prediction_of_the_second_half():
     torch.testing.assert_close(terms["loss"] - plain["loss"], -0.5 * hand.double() / T, rtol=1e-4, atol=1e-6)
     terms["loss"].backward()
     assert all(p.grad is not None for p in model.encoder.parameters())
+
+
+def test_encode_rollouts_encodes_the_observations_before_each_action(tiny_sequences):
+    train, _ = tiny_sequences
+    model = tiny_model()[0]
+    z = model.encode_rollouts(train)
+    n, T = train.actions.shape[:2]
+    assert z.shape == (n * T, model.latent_dim)
+    torch.testing.assert_close(z[T + 2], model.encode(torch.from_numpy(train.observations[1, 2][None]))[0])
