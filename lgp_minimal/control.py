@@ -225,8 +225,5 @@ def on_policy_mpc(env, model, reward, rounds: int, steps: int, *, latent: bool =
         episodes.append(episode)
         dynamics.extend_data(*observed_transitions(env, model, episode, latent))
         if refit_iterations:
-            gp = dynamics.gp
-            S = dynamics.state_dim
-            dynamics.fit(gp.train_x[:, :S], gp.train_x[:, S:], gp.train_y,
-                         iterations=refit_iterations, progress=False)
+            dynamics.refit(refit_iterations)
     return episodes

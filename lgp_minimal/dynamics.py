@@ -115,6 +115,20 @@ class GPDynamics(nn.Module):
                            lengthscale_prior=self.lengthscale_prior, snr_penalty=self.snr_penalty,
                            progress=progress, callback=callback)
 
+    def refit(self, iterations: int, lr: float = 0.1, progress: bool = False) -> dict[str, np.ndarray]:
+        """Re-estimate the hyperparameters on the current evidence with the exact MLL (Section
+        5.6's training: Adam, the same priors and penalty), starting from their current values;
+        the evidence is unchanged. After joint training (Section 5.7.2) the hyperparameters come
+        from minibatch MLLs (the subset-of-data term III of Eq. 4.4.19 on B points), which is
+        biased (chapter 4.3); a refit on the N evidence points is the exact objective (beyond the
+        thesis). Returns ``GP.fit``'s history."""
+        gp = self._require_gp()
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
+        S = self.state_dim
+        x, y = gp.train_x.detach().clone(), gp.train_y.detach().clone()
+        return self.fit(x[:, :S], x[:, S:], y, iterations=iterations, lr=lr, progress=progress)
+
     # ----- prediction ----------------------------------------------------------------------------
     def predict(self, states, actions) -> tuple[torch.Tensor, torch.Tensor]:
         """p(s_{t+1} | s_t, a_t) of Section 4.2: mean (B, S) and variance (B, S), noise included."""

@@ -96,6 +96,24 @@ def test_replacing_the_evidence_keeps_hyperparameters(pendulum_model):
     torch.testing.assert_close(model.predict_mean(S[:5], A[:5]), before)
 
 
+def test_refit_improves_the_objective_on_unchanged_evidence():
+    data = collect_rollouts("lgp/Pendulum-v0", 6, 25, seed=0, cache=False, progress=False)
+    test = collect_rollouts("lgp/Pendulum-v0", 3, 25, seed=9, cache=False, progress=False)
+    model = GPDynamics(3, 1)
+    model.set_data(*transitions(data.states, data.actions))     # default hyperparameters, no fit
+    x, y = model.gp.train_x.clone(), model.gp.train_y.clone()
+    before = model.one_step_rmse(*transitions(test.states, test.actions))
+    history = model.refit(40)
+    assert history["loss"][-1] < history["loss"][0]
+    torch.testing.assert_close(model.gp.train_x, x, rtol=0, atol=0)
+    torch.testing.assert_close(model.gp.train_y, y, rtol=0, atol=0)
+    assert model.one_step_rmse(*transitions(test.states, test.actions)) < 0.5 * before
+    with pytest.raises(ValueError, match="iterations"):
+        model.refit(0)
+    with pytest.raises(RuntimeError, match="no evidence"):
+        GPDynamics(3, 1).refit(5)
+
+
 def test_multistep_errors_grow_and_render(pendulum_model):
     import gymnasium
     model, data = pendulum_model
