@@ -2,7 +2,10 @@
 
 ``train_reward_model`` fits ``nets.RewardMLP`` with the mean squared error, Adam, 20 % of the data
 held out for validation, and stops after ``patience`` (5) epochs without a better validation loss,
-keeping the best epoch (Section 5.8).
+keeping the best epoch (Section 5.8). Beyond the thesis, ``standardize=True`` fits the network on
+inputs and rewards standardised with the training part's mean and standard deviation (the maps
+are part of the model, so it is called on raw states and actions as before); on the Pendulum's
+latent states it fits the rewards several times better (chapter 5.8).
 
 ``mpc_episode`` closes the loop in a real environment: at every step it forms the belief from what
 the model may see (the physical state for a model on states, the encoding of the last two frames
@@ -30,9 +33,10 @@ from .propagation import mean_propagation, moment_matching_propagation
 
 def train_reward_model(states, actions, rewards, max_epochs: int = 500, batch_size: int = 256,
                        lr: float = 1e-3, val_fraction: float = 0.2, patience: int = 5, seed: int = 0,
-                       hidden: int = 100) -> tuple[RewardMLP, dict]:
+                       hidden: int = 100, standardize: bool = False) -> tuple[RewardMLP, dict]:
     """Fit r(s, a) on points (N, S), (N, A), (N,). Returns the model (best epoch) and its history
-    (``train_loss``, ``val_loss`` per epoch, ``best_epoch``)."""
+    (``train_loss``, ``val_loss`` per epoch, in the rewards' units, ``best_epoch``).
+    ``standardize``: see the module docstring (False is the thesis's model)."""
     S = torch.as_tensor(np.asarray(states), dtype=torch.float32)
     A = torch.as_tensor(np.asarray(actions), dtype=torch.float32)
     R = torch.as_tensor(np.asarray(rewards), dtype=torch.float32).reshape(-1)
@@ -49,6 +53,8 @@ def train_reward_model(states, actions, rewards, max_epochs: int = 500, batch_si
     val, tr = perm[:n_val], perm[n_val:]
     torch.manual_seed(seed)
     model = RewardMLP(S.shape[1], A.shape[1], hidden)
+    if standardize:
+        model.standardize(torch.cat([S[tr], A[tr]], 1), R[tr])
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     history = {"train_loss": [], "val_loss": []}
     best, best_state, best_epoch, waited = float("inf"), copy.deepcopy(model.state_dict()), 0, 0

@@ -96,7 +96,11 @@ class Decoder(nn.Module):
 
 class RewardMLP(nn.Module):
     """The reward model of Sections 4.7.1 and 5.8: r(s, a) from an MLP on [s, a] with two hidden
-    layers of ``hidden`` (100) ReLU units and a linear output; (B, S), (B, A) -> (B,)."""
+    layers of ``hidden`` (100) ReLU units and a linear output; (B, S), (B, A) -> (B,).
+
+    Beyond the thesis, :meth:`standardize` sets a fixed affine map on the input ([s, a] minus a
+    shift, over a scale) and on the output (times a scale, plus a shift), so that the network
+    itself sees and predicts unit-scale numbers; by default both maps are the identity."""
 
     def __init__(self, state_dim: int, action_dim: int, hidden: int = 100):
         super().__init__()
@@ -106,6 +110,24 @@ class RewardMLP(nn.Module):
         self.state_dim, self.action_dim = state_dim, action_dim
         self.net = nn.Sequential(nn.Linear(state_dim + action_dim, hidden), nn.ReLU(),
                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+        D = state_dim + action_dim
+        self.register_buffer("in_shift", torch.zeros(D))
+        self.register_buffer("in_scale", torch.ones(D))
+        self.register_buffer("out_shift", torch.zeros(()))
+        self.register_buffer("out_scale", torch.ones(()))
+
+    def standardize(self, inputs: torch.Tensor, rewards: torch.Tensor) -> None:
+        """Set the maps from data: inputs [s, a] (N, S + A) and rewards (N,) get zero mean and
+        unit standard deviation (a constant column keeps scale 1)."""
+        inputs, rewards = torch.as_tensor(inputs, dtype=torch.float32), torch.as_tensor(rewards, dtype=torch.float32)
+        if inputs.ndim != 2 or inputs.shape[1] != len(self.in_shift) or rewards.shape != inputs.shape[:1]:
+            raise ValueError(f"inputs (N, {len(self.in_shift)}) and rewards (N,) expected, got "
+                             f"{tuple(inputs.shape)} and {tuple(rewards.shape)}")
+        std = inputs.std(0)
+        self.in_shift.copy_(inputs.mean(0))
+        self.in_scale.copy_(torch.where(std > 0, std, torch.ones_like(std)))
+        self.out_shift.copy_(rewards.mean())
+        self.out_scale.copy_(rewards.std() if rewards.std() > 0 else torch.ones(()))
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         states, actions = torch.as_tensor(states), torch.as_tensor(actions)
@@ -115,4 +137,5 @@ class RewardMLP(nn.Module):
                              f"with the same leading shape expected, got {tuple(states.shape)} and "
                              f"{tuple(actions.shape)}")
         dtype = self.net[0].weight.dtype
-        return self.net(torch.cat([states.to(dtype), actions.to(dtype)], -1)).squeeze(-1)
+        x = (torch.cat([states.to(dtype), actions.to(dtype)], -1) - self.in_shift) / self.in_scale
+        return self.net(x).squeeze(-1) * self.out_scale + self.out_shift

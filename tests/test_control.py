@@ -43,6 +43,31 @@ def test_reward_model_fits_a_known_function_and_stops_early():
         train_reward_model(np.full((10, 2), np.nan), A[:10], R[:10])
 
 
+def test_standardized_reward_model_fits_badly_scaled_data_and_keeps_its_maps():
+    # inputs around 50 with spread 6, rewards around -500 with spread 100: the plain MLP (thesis)
+    # fits these poorly at lr 1e-3; with the maps the network sees unit-scale numbers.
+    g = np.random.default_rng(1)
+    f = lambda S, A: -500 + 100 * np.sin(0.3 * (S[:, 0] - 50)) + 10 * (S[:, 1] - 50) * A[:, 0]
+    S, A = g.uniform(40, 60, (1500, 2)), g.uniform(-2, 2, (1500, 1))
+    St, At = g.uniform(40, 60, (300, 2)), g.uniform(-2, 2, (300, 1))
+    rmse = {}
+    for flag in (False, True):
+        model, _ = train_reward_model(S, A, f(S, A), max_epochs=300, seed=0, standardize=flag)
+        with torch.no_grad():
+            pred = model(torch.as_tensor(St, dtype=torch.float32), torch.as_tensor(At, dtype=torch.float32)).numpy()
+        rmse[flag] = np.sqrt(((pred - f(St, At)) ** 2).mean())
+    assert rmse[True] < 0.1 * f(S, A).std() and rmse[True] < 0.5 * rmse[False]
+    assert abs(float(model.out_shift) - f(S, A).mean()) < 10 and abs(float(model.in_shift[0]) - 50) < 1
+    clone = RewardMLP(2, 1)                       # the maps travel with the state dict
+    clone.load_state_dict(model.state_dict())
+    x = torch.as_tensor(St[:5], dtype=torch.float32), torch.as_tensor(At[:5], dtype=torch.float32)
+    assert torch.equal(clone(*x), model(*x))
+    plain = RewardMLP(2, 1)                       # default maps: exactly the bare network
+    assert torch.equal(plain(*x), plain.net(torch.cat(x, -1)).squeeze(-1))
+    with pytest.raises(ValueError, match="inputs"):
+        plain.standardize(torch.zeros(5, 2), torch.zeros(5))
+
+
 def test_planned_return_adds_the_rewards_of_the_states_before_each_step():
     class Shift:                                            # s' = s + a, in one dimension
         def predict_mean(self, s, a, dtype=None):
