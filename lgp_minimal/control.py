@@ -5,7 +5,7 @@ held out for validation, and stops after ``patience`` (5) epochs without a bette
 keeping the best epoch (Section 5.8). Beyond the thesis, ``standardize=True`` fits the network on
 inputs and rewards standardised with the training part's mean and standard deviation (the maps
 are part of the model, so it is called on raw states and actions as before); on the Pendulum's
-latent states it fits the rewards several times better (chapter 5.8).
+latent states it fits the rewards more than twice as well (chapter 5.8).
 
 ``mpc_episode`` closes the loop in a real environment: at every step it forms the belief from what
 the model may see (the physical state for a model on states, the encoding of the last two frames
