@@ -123,11 +123,11 @@ class RewardMLP(nn.Module):
         if inputs.ndim != 2 or inputs.shape[1] != len(self.in_shift) or rewards.shape != inputs.shape[:1]:
             raise ValueError(f"inputs (N, {len(self.in_shift)}) and rewards (N,) expected, got "
                              f"{tuple(inputs.shape)} and {tuple(rewards.shape)}")
-        std = inputs.std(0)
+        keep_positive = lambda std: torch.where(std > 0, std, torch.ones_like(std))
         self.in_shift.copy_(inputs.mean(0))
-        self.in_scale.copy_(torch.where(std > 0, std, torch.ones_like(std)))
+        self.in_scale.copy_(keep_positive(inputs.std(0)))
         self.out_shift.copy_(rewards.mean())
-        self.out_scale.copy_(rewards.std() if rewards.std() > 0 else torch.ones(()))
+        self.out_scale.copy_(keep_positive(rewards.std()))
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         states, actions = torch.as_tensor(states), torch.as_tensor(actions)
