@@ -40,6 +40,21 @@ def test_the_thesis_width_has_the_world_models_bottleneck():
     assert [m.out_channels for m in enc.features if isinstance(m, torch.nn.Conv2d)] == [32, 64, 128, 256]
 
 
+def test_finite_check_finds_one_bad_value_and_accepts_an_overflowing_sum():
+    from lgp_minimal.nets import all_finite, check_observations
+    obs = torch.rand(3, 6, 64, 64)
+    assert all_finite(obs)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        spoiled = obs.clone()
+        spoiled[2, 5, 63, 0] = bad
+        assert not all_finite(spoiled)
+        with pytest.raises(ValueError, match="NaN or inf"):
+            check_observations(spoiled, "obs")
+    huge = torch.full((2, 6, 64, 64), 3e38)      # finite values whose float32 sum overflows
+    assert not torch.isfinite(huge.sum()) and all_finite(huge)
+    assert check_observations(huge) is huge
+
+
 def test_bad_inputs_name_the_argument():
     with pytest.raises(ValueError, match=r"\(B, 6, 64, 64\)"):
         Encoder(3)(torch.rand(2, 3, 64, 64))
