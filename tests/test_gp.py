@@ -181,6 +181,21 @@ def test_cache_is_reused_and_invalidated():
     assert not torch.allclose(m3, m4)
 
 
+def test_fast_mean_in_blocks_equals_the_posterior_mean():
+    from lgp_minimal.gp import MEAN_BLOCK
+    gp, x, y, _ = random_gp(3, N=60)
+    x_star = torch.randn(2 * MEAN_BLOCK + 37, 3, dtype=DT)          # two full blocks and a partial one
+    with torch.no_grad():
+        ref, _ = gp.predict(x_star)
+        blocks = gp.predict_mean(x_star)
+        one_block = gp.predict_mean(x_star[:MEAN_BLOCK])
+        as_float32 = gp.predict_mean(x_star, dtype=torch.float32)
+    assert blocks.shape == ref.shape and blocks.dtype == DT
+    torch.testing.assert_close(blocks, ref, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(one_block, ref[:MEAN_BLOCK], rtol=1e-10, atol=1e-10)
+    assert (as_float32 - ref).abs().max() < 1e-4
+
+
 def test_predict_is_differentiable_when_grad_is_enabled():
     gp, *_ = random_gp(0)
     mean, var = gp.predict(torch.randn(3, 3, dtype=DT))
