@@ -10,7 +10,11 @@ one run, median of --repeats actions each:
   one exp, one matmul per step);
 - fast float32: the same in float32 (what the ``cpu`` chapters use).
 
-    python benchmarks/cem_action.py [--repeats 5]
+With ``--candidates J`` above ``gp.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row
+is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
+blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once, as in one block.
+
+    python benchmarks/cem_action.py [--repeats 5] [--candidates 1000]
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import gymnasium
 import torch
 
 import lgp_minimal.envs  # noqa: F401
+from lgp_minimal import gp as gp_module
 from lgp_minimal.control import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
@@ -51,27 +56,35 @@ class Fast:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--candidates", type=int, default=1000, help="J (thesis: 10000)")
     args = parser.parse_args()
+    J, block = args.candidates, gp_module.MEAN_BLOCK
     data = collect_rollouts("lgp/Pendulum-v0", 20, 50, seed=0, progress=False)   # 1000 transitions
     model = GPDynamics(3, 1)
     model.fit(*transitions(data.states, data.actions), iterations=50, progress=False)
     reward = observed_reward(gymnasium.make("lgp/Pendulum-v0"))
     s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
-    print(f"N={model.gp.train_x.shape[0]}, J=1000, H=20, I=10, K=100, torch threads "
+    print(f"N={model.gp.train_x.shape[0]}, J={J}, H=20, I=10, K=100, torch threads "
           f"{torch.get_num_threads()}, median of {args.repeats} actions")
+    rows = [("fast predict_mean float64", Fast(model, torch.float64), block),
+            ("fast predict_mean float32", Fast(model, torch.float32), block)]
+    if J <= block:
+        rows.insert(0, ("plain batched (GP.predict, float64)", Plain(model), block))
+    else:
+        rows.append(("fast predict_mean float32, K_* at once", Fast(model, torch.float32), J))
     plans = {}
-    for name, m in [("plain batched (GP.predict, float64)", Plain(model)),
-                    ("fast predict_mean float64", Fast(model, torch.float64)),
-                    ("fast predict_mean float32", Fast(model, torch.float32))]:
+    for name, m, rows_per_block in rows:
+        gp_module.MEAN_BLOCK = rows_per_block
         times = []
         for rep in range(args.repeats):
             t0 = time.perf_counter()
             plans[name] = cem(lambda a: planned_return(m, reward, s0, a), 20, 1, (-2.0, 2.0), 10,
-                              1000, 100, seed=rep)
+                              J, 100, seed=rep)
             times.append(time.perf_counter() - t0)
         print(f"{name:40s} {statistics.median(times):7.3f} s per action")
+    gp_module.MEAN_BLOCK = block
     first = list(plans.values())
-    print(f"max |first action| difference between the three plans (same seed): "
+    print(f"max |first action| difference between the plans (same seed): "
           f"{max((p[0] - first[0][0]).abs().item() for p in first):.2e}")
 
 

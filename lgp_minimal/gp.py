@@ -266,8 +266,9 @@ class GP(nn.Module):
         """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E).
 
         Caches the scaled training inputs and alpha = Ky^-1 (y - mu) (in ``dtype``, default the
-        GP's) and evaluates K_*^T alpha as one batched matmul, one exp and one matmul, without
-        the checks of ``predict``. Without gradients only; with them it falls back to ``predict``.
+        GP's) and evaluates K_*^T alpha as one batched matmul, one exp and one matmul (per block
+        of ``MEAN_BLOCK`` test points when there are more), without the checks of ``predict``.
+        Without gradients only; with them it falls back to ``predict``.
         """
         if self._needs_graph() or test_x.requires_grad:
             return self.predict(test_x)[0]
