@@ -35,9 +35,9 @@ from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 
 # Test points per block of K_* in ``GP.predict_mean``. Up to this many the matrix is formed at once
-# (bit for bit as before, and what every `cpu` chapter asks for: J = 1000 candidates); beyond it,
-# blocks written into one buffer keep the kernel matrix in cache and skip a fresh allocation of
-# E M N numbers per call: at N = 1000, E = 3 on 2 cores, M = 3000 takes about 3.5 ms instead of
+# (the same numbers as before blocks, and what every `cpu` chapter asks for: J = 1000 candidates);
+# beyond it, blocks written into one buffer keep the kernel matrix in cache and skip a fresh
+# allocation of E M N numbers per call: at N = 1000, E = 3 on 2 cores, M = 3000 takes about 3.5 ms instead of
 # 14 and M = 10000 about 11.5 ms instead of 57 (float32; the blocks' float32 sums can differ from
 # the one-block ones by about 1e-6 relative).
 MEAN_BLOCK = 1024
@@ -285,16 +285,12 @@ class GP(nn.Module):
             x = test_x.to(dtype)
             query = log_rbf_features(x, self.lengthscale.to(dtype))              # (E, M, D + 2)
             E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
-            if M <= MEAN_BLOCK:
-                K = torch.bmm(query, train_features).exp_()                      # (E, M, N)
-                mean = torch.bmm(K, alpha)                                       # (E, M, 1)
-            else:                       # K_* in blocks of rows, written into one reused buffer
-                mean = query.new_empty(E, M, 1)
-                buffer = query.new_empty(E, MEAN_BLOCK, N)
-                for i in range(0, M, MEAN_BLOCK):
-                    K = buffer[:, :min(MEAN_BLOCK, M - i)]
-                    torch.bmm(query[:, i:i + MEAN_BLOCK], train_features, out=K).exp_()
-                    torch.bmm(K, alpha, out=mean[:, i:i + MEAN_BLOCK])
+            mean = query.new_empty(E, M, 1)
+            buffer = query.new_empty(E, min(M, MEAN_BLOCK), N)                  # K_* of one block
+            for i in range(0, M, MEAN_BLOCK):
+                K = buffer[:, :min(MEAN_BLOCK, M - i)]
+                torch.bmm(query[:, i:i + MEAN_BLOCK], train_features, out=K).exp_()
+                torch.bmm(K, alpha, out=mean[:, i:i + MEAN_BLOCK])
             return (self.prior_mean(x) + mean.squeeze(-1).mT).to(self.train_x.dtype)
 
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
