@@ -34,12 +34,12 @@ from .mll import ExactMLL, mll_forward
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 
-# Test points per block of K_* in ``GP.predict_mean``. Up to this many the matrix is formed at once
-# (the same numbers as before blocks, and what every `cpu` chapter asks for: J = 1000 candidates);
-# beyond it, blocks written into one buffer keep the kernel matrix in cache and skip a fresh
-# allocation of E M N numbers per call: at N = 1000, E = 3 on 2 cores, M = 3000 takes about 3.5 ms instead of
-# 14 and M = 10000 about 11.5 ms instead of 57 (float32; the blocks' float32 sums can differ from
-# the one-block ones by about 1e-6 relative).
+# Test points per block of K_* in ``GP.predict_mean``. Up to this many there is one block, with the
+# same numbers as the unblocked product (every `cpu` chapter plans with J = 1000 candidates). More
+# test points go through one reused buffer block by block, which keeps the kernel matrix in cache
+# and skips a fresh allocation of E M N numbers per call: at N = 1000, E = 3 on 2 cores, M = 3000
+# takes about 3.5 ms instead of 14 and M = 10000 about 11.5 ms instead of 57 (float32; the blocks'
+# float32 sums can differ from the one-block ones by about 1e-6 relative).
 MEAN_BLOCK = 1024
 
 
