@@ -3,6 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 BIN := $(VENV)/bin
 BUDGET ?= cpu
+DEVICE ?=
 
 .PHONY: book test exercises bench jupyter clean
 
@@ -11,9 +12,9 @@ $(BIN)/.installed: requirements.txt pyproject.toml
 	$(BIN)/python -m pip install -r requirements.txt
 	touch $@
 
-## make book [BUDGET=ci|cpu|full]: execute every chapter and build build/html/index.html
+## make book [BUDGET=ci|cpu|full] [DEVICE=cuda]: execute every chapter, build build/html/index.html
 book: $(BIN)/.installed
-	$(BIN)/python -m lgp_minimal book --budget $(BUDGET)
+	$(BIN)/python -m lgp_minimal book --budget $(BUDGET) $(if $(DEVICE),--device $(DEVICE))
 
 ## make test: the whole suite (library units, notebooks through nbval at the ci budget, exercises)
 test: $(BIN)/.installed

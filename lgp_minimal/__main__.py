@@ -1,6 +1,6 @@
 """Command line: ``python -m lgp_minimal book | exercises``.
 
-    python -m lgp_minimal book [--budget ci|cpu|full] [--only CHAPTER ...]
+    python -m lgp_minimal book [--budget ci|cpu|full] [--device cpu|cuda] [--only CHAPTER ...]
     python -m lgp_minimal exercises [--check]
 """
 from __future__ import annotations
@@ -21,6 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     book = sub.add_parser("book", help="execute the chapters and build the HTML pages")
     book.add_argument("--budget", choices=list(BUDGETS), default=None,
                       help="run sizes (default: $LGP_BUDGET or cpu)")
+    book.add_argument("--device", default=None,
+                      help="where the networks train: cpu, cuda, cuda:N (default: $LGP_DEVICE or cpu)")
     book.add_argument("--only", nargs="+", metavar="CHAPTER",
                       help="chapters whose notebook name contains this (e.g. 03 or gaussian)")
     book.add_argument("--book-dir", type=Path, default=None, help="default: book/")
@@ -34,7 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "book":
-        return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout)
+        try:
+            return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout,
+                              args.device)
+        except ValueError as err:                   # an unknown or unavailable device
+            parser.error(str(err))
     changed = generate_exercises(args.solutions_dir, args.exercises_dir, check=args.check)
     if args.check:
         if changed:

@@ -19,7 +19,6 @@ and sampling generator, history).
 """
 from __future__ import annotations
 
-import copy
 import time
 from pathlib import Path
 
@@ -29,13 +28,16 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import cpu_state, load_checkpoint, save_checkpoint
 from .nets import Decoder, Encoder, check_observations
 
 
 def reparametrize(mean: torch.Tensor, logvar: torch.Tensor, generator=None) -> torch.Tensor:
-    """z = mean + exp(logvar / 2) * eps with eps ~ N(0, I) (Eq. 3.2.17); gradients reach both."""
-    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+    """z = mean + exp(logvar / 2) * eps with eps ~ N(0, I) (Eq. 3.2.17); gradients reach both.
+    eps is drawn on the generator's device (the training loops keep theirs on the CPU, so a run
+    on a GPU draws the same noise as on the CPU) and moved to ``mean``'s."""
+    device = generator.device if generator is not None else mean.device
+    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=device).to(mean.device)
     return mean + torch.exp(0.5 * logvar) * eps
 
 
@@ -94,7 +96,7 @@ class Autoencoder(nn.Module):
             kl = gaussian_kl(mean, logvar)
         else:
             z = self.encoder(obs)
-            kl = torch.zeros(len(obs), dtype=obs.dtype)
+            kl = obs.new_zeros(len(obs))
         rec = bce(self.decoder.logits(z), obs)
         beta = self.beta if self.variational else 0.0
         return {"reconstruction": rec, "kl": kl, "loss": rec + beta * kl}
@@ -147,7 +149,7 @@ def _check_training_args(train_obs, val_obs, epochs, batch_size, lr):
 
 def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, batch_size: int,
                       lr: float = 1e-3, seed: int = 0, checkpoint: str | Path | None = None,
-                      snapshot_epochs=(), progress: bool = True) -> dict:
+                      snapshot_epochs=(), device=None, progress: bool = True) -> dict:
     """Train ``model`` in place with Adam; at the end it holds the best validation epoch's weights.
 
     Args:
@@ -158,18 +160,24 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
             that was complete returns at once). Delete it to retrain.
         snapshot_epochs: epochs (1-based) after which the encoder's weights are kept, e.g. for
             plotting the latent space during training (Figs. 5.4, 5.5).
+        device: where to train (e.g. ``budget.get_device()``; None: the CPU). The model and the
+            observations are moved there for training; the model ends on the CPU, and the
+            checkpoint and snapshots hold CPU tensors.
     Returns:
         history: per-epoch ``train_loss``, ``train_reconstruction``, ``train_kl``, ``val_loss``,
         ``val_reconstruction``, ``epoch_time_s``; ``best_epoch`` (1-based), ``best_val_loss``,
         ``snapshots`` {epoch: encoder state dict}.
     """
     train_obs, val_obs = _check_training_args(train_obs, val_obs, epochs, batch_size, lr)
+    device = torch.device("cpu" if device is None else device)
+    model.to(device)
+    train_obs, val_obs = train_obs.to(device), val_obs.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     generator = torch.Generator().manual_seed(seed)
     keys = ("train_loss", "train_reconstruction", "train_kl", "val_loss", "val_reconstruction",
             "epoch_time_s")
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best_val_loss": float("inf"),
-             "best_epoch": 0, "best_model": copy.deepcopy(model.state_dict()), "snapshots": {}}
+             "best_epoch": 0, "best_model": cpu_state(model), "snapshots": {}}
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         saved = load_checkpoint(path, {"seed": seed, "batch_size": batch_size, "lr": lr})
@@ -200,18 +208,18 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
             raise FloatingPointError(f"validation loss is {val['loss']} after epoch {epoch + 1}; "
                                      "lower lr or check the observations")
         if val["loss"] < state["best_val_loss"]:
-            state.update(best_val_loss=val["loss"], best_epoch=epoch + 1,
-                         best_model=copy.deepcopy(model.state_dict()))
+            state.update(best_val_loss=val["loss"], best_epoch=epoch + 1, best_model=cpu_state(model))
         if epoch + 1 in snapshot_epochs:
-            state["snapshots"][epoch + 1] = copy.deepcopy(model.encoder.state_dict())
+            state["snapshots"][epoch + 1] = cpu_state(model.encoder)
         h["epoch_time_s"].append(time.perf_counter() - t0)
         state["epoch"] = epoch + 1
         bar.set_postfix(train=f"{h['train_loss'][-1]:.1f}", val=f"{val['loss']:.1f}",
                         best=state["best_epoch"])
         if path is not None:
-            save_checkpoint({**state, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            save_checkpoint({**state, "model": cpu_state(model), "optimizer": optimizer.state_dict(),
                           "generator": generator.get_state(), "seed": seed,
                           "batch_size": batch_size, "lr": lr}, path)
+    model.to("cpu")
     model.load_state_dict(state["best_model"])
     model.eval()
     history = {k: np.asarray(v) for k, v in state["history"].items()}

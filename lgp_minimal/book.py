@@ -1,7 +1,7 @@
 """Building the book: execute each chapter in a fresh kernel, write executed copies and HTML pages.
 
-``python -m lgp_minimal book [--budget NAME] [--only CHAPTER]`` runs every notebook of book/ with
-``LGP_BUDGET`` set, shows progress per cell, prints per-chapter wall times, and writes
+``python -m lgp_minimal book [--budget NAME] [--device DEVICE] [--only CHAPTER]`` runs every
+notebook of book/ with ``LGP_BUDGET`` (and ``LGP_DEVICE``, where the networks train) set, shows progress per cell, prints per-chapter wall times, and writes
 
     build/notebooks/<chapter>.ipynb   executed copies
     build/html/<chapter>.html         one page per chapter
@@ -24,7 +24,7 @@ from pathlib import Path
 import nbformat
 from tqdm import tqdm
 
-from .budget import BUDGET_ENV_VAR, get_budget
+from .budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from .results import RESULTS_ENV_VAR, load_results
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -62,7 +62,7 @@ def select_chapters(book_dir: Path, only: list[str] | None) -> list[Path]:
 
 
 def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Path,
-                    timeout: int) -> tuple[nbformat.NotebookNode, ChapterRun]:
+                    timeout: int, device: str = "cpu") -> tuple[nbformat.NotebookNode, ChapterRun]:
     """Execute one notebook in a fresh kernel; returns the executed notebook and its run record."""
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
@@ -81,6 +81,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
 
     env = dict(os.environ)
     env[BUDGET_ENV_VAR] = budget_name
+    env[DEVICE_ENV_VAR] = device
     env[RESULTS_ENV_VAR] = str(results_dir)
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
@@ -173,17 +174,21 @@ def write_summary(results: list[dict], target: Path) -> None:
 
 def build_book(budget_name: str | None = None, only: list[str] | None = None,
                book_dir: Path | None = None, build_dir: Path | None = None,
-               timeout: int = 3600) -> int:
-    """Execute the chapters and write the pages; returns the process exit code."""
+               timeout: int = 3600, device: str | None = None) -> int:
+    """Execute the chapters and write the pages; returns the process exit code. ``device``:
+    where the chapters train their networks (default ``$LGP_DEVICE`` or cpu; checked here)."""
     budget = get_budget(budget_name)
+    device = str(get_device(device))
     book_dir = Path(book_dir) if book_dir else REPO_ROOT / "book"
     build_dir = Path(build_dir) if build_dir else REPO_ROOT / "build"
     chapters = select_chapters(book_dir, only)
     results_dir = build_dir / "results"
     runs = []
-    print(f"Building {len(chapters)} chapter(s) at the {budget.name!r} budget into {build_dir}")
+    print(f"Building {len(chapters)} chapter(s) at the {budget.name!r} budget, training on {device}, "
+          f"into {build_dir}")
     for path in tqdm(chapters, desc="book", unit="chapter"):
-        nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout)
+        nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout,
+                                  device)
         write_html(nb, build_dir / "html" / f"{path.stem}.html")
         runs.append(run)
         status = "ok" if run.error is None else f"FAILED in {run.error}"

@@ -8,6 +8,9 @@ library reads the environment on its own.
 - ``cpu``: thesis-like results on a 2-core laptop; each chapter within minutes (the default).
 - ``full``: the thesis's own settings (Sections 5.5-5.8), meant for a GPU.
 
+Where the networks train is not a size: :func:`get_device` reads ``$LGP_DEVICE`` (default
+``cpu``) the same way, and chapters pass the device into the training calls.
+
 Thesis: Sections 5.2, 5.5-5.8 (the ``full`` values are the thesis's).
 """
 from __future__ import annotations
@@ -18,6 +21,7 @@ from dataclasses import dataclass
 
 BUDGET_ENV_VAR = "LGP_BUDGET"
 DEFAULT_BUDGET = "cpu"
+DEVICE_ENV_VAR = "LGP_DEVICE"
 
 
 @dataclass(frozen=True)
@@ -138,3 +142,33 @@ def get_budget(name: str | None = None) -> Budget:
         raise ValueError(f"unknown budget {name!r}{source}; choose one of "
                          f"{', '.join(BUDGETS)} (e.g. LGP_BUDGET=ci for a quick run)")
     return BUDGETS[name]
+
+
+def get_device(name: str | None = None):
+    """The torch device the chapters train their networks on: ``name``, or ``$LGP_DEVICE``, or
+    the CPU. "cuda" (or "cuda:1", ...) needs a visible GPU; "mps" an Apple GPU.
+
+    Training (``train_autoencoder``, ``train_joint``) runs there and hands its models back on the
+    CPU, so everything after training (GP fits, planning, figures) stays on the CPU.
+    Raises ``ValueError`` for a name torch does not know or a device this machine lacks.
+    """
+    import torch
+
+    if name is None:
+        name = os.environ.get(DEVICE_ENV_VAR, "").strip() or "cpu"
+    source = f" (from ${DEVICE_ENV_VAR})" if os.environ.get(DEVICE_ENV_VAR, "").strip() == str(name) else ""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"unknown device {name!r}{source}; use cpu, cuda, cuda:N or mps") from err
+    available = {"cpu": lambda: True, "cuda": torch.cuda.is_available,
+                 "mps": lambda: torch.backends.mps.is_available()}
+    if device.type not in available:
+        raise ValueError(f"device {name!r}{source} is not supported; use cpu, cuda, cuda:N or mps")
+    if not available[device.type]():
+        raise ValueError(f"device {name!r}{source} is not available on this machine (torch sees no "
+                         f"such GPU); unset {DEVICE_ENV_VAR} or set it to cpu")
+    if device.type == "cuda" and device.index is not None and device.index >= torch.cuda.device_count():
+        raise ValueError(f"device {name!r}{source}: this machine has {torch.cuda.device_count()} "
+                         f"CUDA device(s), numbered from 0")
+    return device

@@ -62,7 +62,7 @@ class GPDynamics(nn.Module):
     # ----- evidence ----------------------------------------------------------------------------
     def _inputs(self, states, actions) -> torch.Tensor:
         states = torch.as_tensor(states, dtype=torch.float64)
-        actions = torch.as_tensor(actions, dtype=torch.float64)
+        actions = torch.as_tensor(actions, dtype=torch.float64, device=states.device)
         if states.dim() != 2 or states.shape[-1] != self.state_dim:
             raise ValueError(f"states must be (B, {self.state_dim}), got {tuple(states.shape)}")
         if actions.dim() != 2 or actions.shape != (states.shape[0], self.action_dim):
@@ -139,8 +139,8 @@ class GPDynamics(nn.Module):
         gradients; use ``predict`` for a differentiable prediction)."""
         gp = self._require_gp()
         with torch.no_grad():
-            x = torch.cat([torch.as_tensor(states, dtype=torch.float64),
-                           torch.as_tensor(actions, dtype=torch.float64)], -1)
+            states = torch.as_tensor(states, dtype=torch.float64)
+            x = torch.cat([states, torch.as_tensor(actions, dtype=torch.float64, device=states.device)], -1)
             return gp.predict_mean(x, dtype=dtype)
 
     def one_step_rmse(self, states, actions, next_states) -> float:

@@ -17,7 +17,6 @@ measure for physical-state models (true renderer) and latent models (decoder).
 """
 from __future__ import annotations
 
-import copy
 import time
 from pathlib import Path
 
@@ -26,7 +25,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .budget import Budget
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import cpu_state, load_checkpoint, save_checkpoint
 from .data import Rollouts, cache_dir, collect_rollouts
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .nets import Decoder, Encoder
@@ -51,7 +50,7 @@ def frame_sse(decoded: torch.Tensor, frames_uint8: np.ndarray) -> np.ndarray:
     """Squared error of the current frame (channels 0-2 of decoded observations (..., 6, H, W))
     against noise-free frames (..., H, W, 3) uint8, summed over the frame: (...,)."""
     truth = torch.from_numpy(np.moveaxis(frames_uint8, -1, -3).astype(np.float32) / 255.0)
-    return (decoded[..., :3, :, :] - truth).square().flatten(-3).sum(-1).numpy()
+    return (decoded[..., :3, :, :] - truth.to(decoded.device)).square().flatten(-3).sum(-1).cpu().numpy()
 
 
 def latent_multistep_errors(model: LatentGPDynamics, rollouts: Rollouts, horizon: int) -> dict:
@@ -121,7 +120,7 @@ def _new_model(env_id: str, action_dim: int, budget: Budget, probabilistic: bool
 def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, seed: int = 0,
                 objective: str = "mll", probabilistic: bool = False, init_from=None,
                 turn_epoch: float | None = None, prediction: float = 0.0,
-                checkpoint: str | Path | None = None,
+                checkpoint: str | Path | None = None, device=None,
                 progress: bool = True) -> tuple[LatentGPDynamics, dict]:
     """Section 5.7.2. Returns the model (best validation epoch, evidence set) and its history.
 
@@ -133,6 +132,9 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
         turn_epoch: E of Eq. (5.7.1); default a third of ``joint_epochs`` (thesis: 1000 of 3000).
         prediction: weight of the one-step prediction term of ``objectives.mll_objective``
             (beyond the thesis; 0 is the thesis's objective; MLL objective only).
+        device: where to train (e.g. ``budget.get_device()``; None: the CPU): the networks, the
+            GP and the sequences move there; the returned model, its evidence and the
+            checkpoint are on the CPU. Minibatch order and noise come from a CPU generator.
     History: per epoch ``loss``, ``reconstruction``, ``mll_per_point`` (MLL objective),
     ``val_one_step`` (1-step frame SSE on ``val``), ``gp_lr``, ``lengthscale`` (E, S + A),
     ``outputscale`` (E,), ``noise`` (E,), ``epoch_time_s``; ``best_epoch``.
@@ -146,10 +148,11 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
     epochs, batch = budget.joint_epochs, budget.joint_batch_size
     turn = turn_epoch if turn_epoch is not None else max(1.0, epochs / 3)
     torch.manual_seed(seed)
-    model = _new_model(env_id, train.actions.shape[-1], budget, probabilistic, init_from)
-    obs = torch.from_numpy(train.observations)                            # (n, T + 1, 6, H, W)
-    acts = torch.from_numpy(train.actions.astype(np.float32))
-    val_obs = torch.from_numpy(val.observations)
+    device = torch.device("cpu" if device is None else device)
+    model = _new_model(env_id, train.actions.shape[-1], budget, probabilistic, init_from).to(device)
+    obs = torch.from_numpy(train.observations).to(device)                 # (n, T + 1, 6, H, W)
+    acts = torch.from_numpy(train.actions.astype(np.float32)).to(device)
+    val_obs = torch.from_numpy(val.observations).to(device)
     n, T = acts.shape[:2]
     N = n * T
     generator = torch.Generator().manual_seed(seed)
@@ -166,7 +169,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
     keys = ("loss", "reconstruction", "mll_per_point", "val_one_step", "gp_lr", "lengthscale",
             "outputscale", "noise", "epoch_time_s")
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best": float("inf"), "best_epoch": 0,
-             "best_model": copy.deepcopy(model.state_dict())}
+             "best_model": cpu_state(model)}
     settings = {"seed": seed, "objective": objective, "probabilistic": probabilistic, "batch": batch,
                 "prediction": prediction}
     path = Path(checkpoint) if checkpoint is not None else None
@@ -210,19 +213,20 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
         h["val_one_step"].append(val_err)
         h["gp_lr"].append(lr_gp)
         for k in ("lengthscale", "outputscale", "noise"):
-            h[k].append(getattr(gp, k).detach().numpy().copy())
+            h[k].append(getattr(gp, k).detach().cpu().numpy())
         if not np.isfinite(val_err):
             raise FloatingPointError(f"validation error is {val_err} after epoch {epoch + 1}")
         if val_err < state["best"]:
-            state.update(best=val_err, best_epoch=epoch + 1, best_model=copy.deepcopy(model.state_dict()))
+            state.update(best=val_err, best_epoch=epoch + 1, best_model=cpu_state(model))
         h["epoch_time_s"].append(time.perf_counter() - t0)
         state["epoch"] = epoch + 1
         bar.set_postfix(loss=f"{h['loss'][-1]:.2f}", val=f"{val_err:.1f}", best=state["best_epoch"])
         if path is not None:
-            save_checkpoint({**state, **settings, "model": model.state_dict(),
+            save_checkpoint({**state, **settings, "model": cpu_state(model),
                              "opt_nets": opt_nets.state_dict(), "opt_gp": opt_gp.state_dict(),
                              "generator": generator.get_state()}, path)
-    model.load_state_dict(state["best_model"])
+    model.to("cpu").load_state_dict(state["best_model"])
+    obs, acts = obs.cpu(), acts.cpu()
     set_evidence()
     model.eval()
     history = {k: np.asarray(v) for k, v in state["history"].items()}
@@ -242,20 +246,20 @@ def joint_checkpoint(env_id: str, budget: Budget, tag: str, seed: int) -> Path:
     return cache_dir() / "models" / name
 
 
-def book_joint_model(env_id: str, budget: Budget, seed: int, progress: bool = True):
+def book_joint_model(env_id: str, budget: Budget, seed: int, device=None, progress: bool = True):
     """The joint model the Section 5.7 chapter selects, for the control and transfer chapters:
     MLL objective with the one-step prediction term, warm-started from the Section 5.5 AE
     (Pendulum) or VAE (CartPole) of seed ``budget.ae_seeds[0]``, on ``joint_data(env_id, budget,
-    seed=0)``. Loaded from its checkpoint when the chapter has trained it (else trained now).
-    Returns (model, history, (train, val, test))."""
+    seed=0)``. Loaded from its checkpoint when the chapter has trained it (else trained now, on
+    ``device``). Returns (model, history, (train, val, test)), the model on the CPU."""
     from .representation import representation_data, train_variant
 
     splits = joint_data(env_id, budget, seed=0, progress=progress)
     autoencoder, _ = train_variant(env_id, JOINT_AUTOENCODER[env_id],
                                    representation_data(env_id, budget, seed=0), budget,
-                                   seed=budget.ae_seeds[0])
+                                   seed=budget.ae_seeds[0], device=device)
     model, history = train_joint(env_id, splits[0], splits[1], budget, seed=seed, init_from=autoencoder,
                                  prediction=BOOK_PREDICTION,
                                  checkpoint=joint_checkpoint(env_id, budget, "mll-pred-warm", seed),
-                                 progress=progress)
+                                 device=device, progress=progress)
     return model, history, splits

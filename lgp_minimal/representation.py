@@ -77,11 +77,12 @@ def checkpoint_path(env_id: str, variant: str, budget: Budget, seed: int) -> Pat
 
 
 def train_variant(env_id: str, variant: str, data: RepresentationData, budget: Budget, seed: int,
-                  snapshot_epochs=(), cache: bool = True, progress: bool = True):
+                  snapshot_epochs=(), cache: bool = True, device=None, progress: bool = True):
     """Train one row of Table 5.1 / 5.2 (Adam 1e-3, model selection on validation loss).
 
-    Returns ``(model, history)``; with ``cache`` the run is checkpointed under
-    :func:`checkpoint_path`, resumed if interrupted and reused once complete.
+    Returns ``(model, history)`` (the model on the CPU; ``device``: where it trains, see
+    ``train_autoencoder``); with ``cache`` the run is checkpointed under :func:`checkpoint_path`,
+    resumed if interrupted and reused once complete.
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
@@ -93,7 +94,8 @@ def train_variant(env_id: str, variant: str, data: RepresentationData, budget: B
     history = train_autoencoder(
         model, data.observations("train"), data.observations("val"), epochs=budget.ae_epochs,
         batch_size=budget.ae_batch_size, lr=1e-3, seed=seed, snapshot_epochs=snapshot_epochs,
-        checkpoint=checkpoint_path(env_id, variant, budget, seed) if cache else None, progress=progress)
+        checkpoint=checkpoint_path(env_id, variant, budget, seed) if cache else None, device=device,
+        progress=progress)
     return model, history
 
 
