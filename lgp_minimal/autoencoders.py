@@ -160,7 +160,7 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
             that was complete returns at once). Delete it to retrain.
         snapshot_epochs: epochs (1-based) after which the encoder's weights are kept, e.g. for
             plotting the latent space during training (Figs. 5.4, 5.5).
-        device: where to train (e.g. ``budget.get_device()``; None: the CPU). The model and the
+        device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU). The model and the
             observations are moved there for training; the model ends on the CPU, and the
             checkpoint and snapshots hold CPU tensors.
     Returns:

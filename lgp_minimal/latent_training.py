@@ -132,7 +132,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
         turn_epoch: E of Eq. (5.7.1); default a third of ``joint_epochs`` (thesis: 1000 of 3000).
         prediction: weight of the one-step prediction term of ``objectives.mll_objective``
             (beyond the thesis; 0 is the thesis's objective; MLL objective only).
-        device: where to train (e.g. ``budget.get_device()``; None: the CPU): the networks, the
+        device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU): the networks, the
             GP and the sequences move there; the returned model, its evidence and the
             checkpoint are on the CPU. Minibatch order and noise come from a CPU generator.
     History: per epoch ``loss``, ``reconstruction``, ``mll_per_point`` (MLL objective),
