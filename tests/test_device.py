@@ -15,6 +15,9 @@ from lgp_minimal.data import collect_rollouts
 from lgp_minimal.latent_training import train_joint
 
 needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+# cuDNN convolutions run in TF32 by default on recent GPUs (about 3 decimal digits per product), so
+# after two epochs the GPU's validation losses agree with the CPU's to about a percent, not bitwise
+GPU_RTOL = 2e-2
 TINY = dict(joint_epochs=2, joint_batch_size=16, gp_evidence=20, ae_width=4)
 
 
@@ -102,7 +105,7 @@ def test_autoencoders_train_on_cuda_like_on_the_cpu(observations, tmp_path):
             assert _devices(model.parameters()) == {"cpu"}            # handed back on the CPU
             assert _devices(h["snapshots"][1].values()) == {"cpu"}
             runs[device] = h["val_loss"]
-        np.testing.assert_allclose(runs["cuda"], runs["cpu"], rtol=1e-3)
+        np.testing.assert_allclose(runs["cuda"], runs["cpu"], rtol=GPU_RTOL)
         # a checkpoint written on the GPU resumes on the CPU
         torch.manual_seed(0)
         model = Autoencoder(3, variational=variational, width=4)
@@ -127,7 +130,7 @@ def test_joint_models_train_on_cuda_like_on_the_cpu(sequences, tmp_path, objecti
         s = model.encode(torch.from_numpy(val.observations[:, 0]))
         assert model.predict_mean(s, torch.zeros(len(s), 1)).device.type == "cpu"
         runs[device] = h["val_one_step"]
-    np.testing.assert_allclose(runs["cuda"], runs["cpu"], rtol=1e-3)
+    np.testing.assert_allclose(runs["cuda"], runs["cpu"], rtol=GPU_RTOL)
     resumed, h = train_joint("lgp/Pendulum-v0", train, val, budget.replace(joint_epochs=3), seed=0,
                              objective=objective, probabilistic=probabilistic, prediction=prediction,
                              checkpoint=tmp_path / f"{objective}-cuda.pt", progress=False)
