@@ -11,12 +11,13 @@ times one epoch of the two training loops the chapters run most:
   near-constant latents, and its epochs are slower).
 
 Each loop runs ``--epochs`` epochs (default 2) and the median of all but the first is taken (the
-first pays one-time costs: memory, kernel selection). ``--fraction f`` trains on the first f of the training data and validates on the first f of the
-validation data only (for the ``full`` budget on a CPU, where one epoch takes many minutes), with
-the budget's batch size, and scales the epoch time by 1 / f; at least one full batch is kept. From the epoch times it
+first pays one-time costs: memory, kernel selection). ``--fraction f`` trains on the first f of the
+training data, validates on the first f of the validation data and gives the GP f of its evidence
+(for the ``full`` budget on a CPU, where one epoch takes many minutes), with the budget's batch
+size, and scales the epoch time by 1 / f; at least one full batch is kept. From the epoch times it
 prints the training time of one model (the budget's epochs) and of the book (5.5: every variant,
-both environments, every ``ae_seeds``; 5.7: the Pendulum joint models of every ``joint_seeds``,
-the thesis-objective model and the CartPole model, all taken at the Pendulum's epoch time).
+both environments, every ``ae_seeds``; 5.7: the Pendulum joint models of every ``joint_seeds``, the
+thesis-objective model and the CartPole model, all taken at the Pendulum's epoch time).
 
     python benchmarks/training_speed.py [--budget cpu] [--device cuda] [--width 32] [--epochs 2]
                                         [--fraction 0.1]
@@ -61,7 +62,7 @@ def joint_epoch(budget, device, fraction: float, epochs: int, autoencoder) -> fl
     m = min(train.n_rollouts, max(one_batch, round(fraction * train.n_rollouts)))
     train, val = train.split(m)[0], val.split(max(1, round(val.n_rollouts * m / train.n_rollouts)))[0]
     small = budget.replace(joint_sequences=m, joint_epochs=epochs,
-                           gp_evidence=min(budget.gp_evidence, m * budget.joint_transitions))
+                           gp_evidence=max(1, round(budget.gp_evidence * m / budget.joint_sequences)))
     _, h = train_joint(PENDULUM, train, val, small, seed=0, prediction=1.0, init_from=autoencoder,
                        device=device, progress=False)
     return _epoch_time(h) * budget.joint_sequences / m
