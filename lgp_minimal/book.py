@@ -1,7 +1,8 @@
 """Building the book: execute each chapter in a fresh kernel, write executed copies and HTML pages.
 
 ``python -m lgp_minimal book [--budget NAME] [--device DEVICE] [--only CHAPTER]`` runs every
-notebook of book/ with ``LGP_BUDGET`` (and ``LGP_DEVICE``, where the networks train) set, shows progress per cell, prints per-chapter wall times, and writes
+notebook of book/ with ``LGP_BUDGET`` (and ``LGP_DEVICE``, where the networks train) set, shows
+progress per cell, prints per-chapter wall times, and writes
 
     build/notebooks/<chapter>.ipynb   executed copies
     build/html/<chapter>.html         one page per chapter

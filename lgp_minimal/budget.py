@@ -154,9 +154,10 @@ def get_device(name: str | None = None):
     """
     import torch
 
+    from_env = os.environ.get(DEVICE_ENV_VAR, "").strip()
     if name is None:
-        name = os.environ.get(DEVICE_ENV_VAR, "").strip() or "cpu"
-    source = f" (from ${DEVICE_ENV_VAR})" if os.environ.get(DEVICE_ENV_VAR, "").strip() == str(name) else ""
+        name = from_env or "cpu"
+    source = f" (from ${DEVICE_ENV_VAR})" if from_env and from_env == str(name) else ""
     try:
         device = torch.device(name)
     except (RuntimeError, TypeError) as err:

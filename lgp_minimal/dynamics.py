@@ -140,7 +140,8 @@ class GPDynamics(nn.Module):
         gp = self._require_gp()
         with torch.no_grad():
             states = torch.as_tensor(states, dtype=torch.float64)
-            x = torch.cat([states, torch.as_tensor(actions, dtype=torch.float64, device=states.device)], -1)
+            actions = torch.as_tensor(actions, dtype=torch.float64, device=states.device)
+            x = torch.cat([states, actions], -1)
             return gp.predict_mean(x, dtype=dtype)
 
     def one_step_rmse(self, states, actions, next_states) -> float:

@@ -50,7 +50,8 @@ def frame_sse(decoded: torch.Tensor, frames_uint8: np.ndarray) -> np.ndarray:
     """Squared error of the current frame (channels 0-2 of decoded observations (..., 6, H, W))
     against noise-free frames (..., H, W, 3) uint8, summed over the frame: (...,)."""
     truth = torch.from_numpy(np.moveaxis(frames_uint8, -1, -3).astype(np.float32) / 255.0)
-    return (decoded[..., :3, :, :] - truth.to(decoded.device)).square().flatten(-3).sum(-1).cpu().numpy()
+    sse = (decoded[..., :3, :, :] - truth.to(decoded.device)).square().flatten(-3).sum(-1)
+    return sse.cpu().numpy()
 
 
 def latent_multistep_errors(model: LatentGPDynamics, rollouts: Rollouts, horizon: int) -> dict:
@@ -132,8 +133,8 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
         turn_epoch: E of Eq. (5.7.1); default a third of ``joint_epochs`` (thesis: 1000 of 3000).
         prediction: weight of the one-step prediction term of ``objectives.mll_objective``
             (beyond the thesis; 0 is the thesis's objective; MLL objective only).
-        device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU): the networks, the
-            GP and the sequences move there; the returned model, its evidence and the
+        device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU): the networks,
+            the GP and the sequences move there; the returned model, its evidence and the
             checkpoint are on the CPU. Minibatch order and noise come from a CPU generator.
     History: per epoch ``loss``, ``reconstruction``, ``mll_per_point`` (MLL objective),
     ``val_one_step`` (1-step frame SSE on ``val``), ``gp_lr``, ``lengthscale`` (E, S + A),
