@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from .book import REPO_ROOT, build_book
-from .budget import BUDGETS
+from .budget import BUDGETS, get_device
 from .exercise_generation import generate_exercises
 
 
@@ -37,10 +37,11 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.command == "book":
         try:
-            return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout,
-                              args.device)
-        except ValueError as err:                   # an unknown or unavailable device
+            get_device(args.device)                 # refuse an unknown or absent device up front
+        except ValueError as err:
             parser.error(str(err))
+        return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout,
+                          args.device)
     changed = generate_exercises(args.solutions_dir, args.exercises_dir, check=args.check)
     if args.check:
         if changed:
