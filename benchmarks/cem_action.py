@@ -14,6 +14,10 @@ With ``--candidates J`` above ``gp.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10
 is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
 blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once, as in one block.
 
+Target: the fast float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
+episode of chapter 5.8 takes minutes, not hours). Chapters 4.7 and 5.8 print their times and
+assert nothing on them.
+
     python benchmarks/cem_action.py [--repeats 5] [--candidates 1000]
 """
 from __future__ import annotations
@@ -32,6 +36,8 @@ from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.planning import cem
 from lgp_minimal.true_dynamics import observed_reward
+
+TARGET_S_PER_ACTION = 2.0              # fast float32 at J = 1000, H = 20, I = 10, N = 1000
 
 
 class Plain:
@@ -81,7 +87,12 @@ def main():
             plans[name] = cem(lambda a: planned_return(m, reward, s0, a), 20, 1, (-2.0, 2.0), 10,
                               J, 100, seed=rep)
             times.append(time.perf_counter() - t0)
-        print(f"{name:40s} {statistics.median(times):7.3f} s per action")
+        median = statistics.median(times)
+        target = ""
+        if name == "fast predict_mean float32" and J == 1000:
+            target = (f"  (target <= {TARGET_S_PER_ACTION:g} s: "
+                      f"{'met' if median <= TARGET_S_PER_ACTION else 'NOT met'})")
+        print(f"{name:40s} {median:7.3f} s per action{target}")
     gp_module.MEAN_BLOCK = block
     first = list(plans.values())
     print(f"max |first action| difference between the plans (same seed): "

@@ -2,7 +2,10 @@
 
 Prints the median wall time of ``moment_matching`` over --repeats calls and the process's peak
 resident memory, and checks one input against Monte-Carlo. The thesis's implementation took about
-0.1 s and 0.9 GB for a single input on its GPU (Section 4.6.2).
+0.1 s and 0.9 GB for a single input on its GPU (Section 4.6.2). Target: at least 10 times faster
+per input than that, i.e. at most 10 ms per input at B = N = 1000 (chapter 4.6 prints the time it
+measures but asserts nothing on it). On a loaded machine, compare with ``--threads 1``: two
+threads competing with other work can be slower than one.
 
     python benchmarks/moment_matching.py [--b 1000] [--n 1000] [--repeats 3] [--chunk 8]
 """
@@ -18,6 +21,8 @@ import torch
 from lgp_minimal import GP
 from lgp_minimal.propagation import moment_matching
 
+TARGET_S_PER_INPUT = 0.1 / 10          # 10x faster than the thesis's 0.1 s per input (Section 4.6.2)
+
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -25,7 +30,10 @@ def main():
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--chunk", type=int, default=8)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     args = parser.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     g = torch.Generator().manual_seed(0)
     N, D, E, B = args.n, 4, 3, args.b
     X = torch.randn(N, D, generator=g, dtype=torch.float64)
@@ -44,6 +52,9 @@ def main():
     print(f"B={B} N={N} D={D} E={E} float64, chunk {args.chunk}, threads {torch.get_num_threads()}: "
           f"median {statistics.median(times):.2f} s over {args.repeats} (all: "
           f"{', '.join(f'{t:.2f}' for t in times)}); peak RSS {rss:.0f} MB (before: {rss0:.0f} MB)")
+    per_input = statistics.median(times) / B
+    print(f"per input {per_input * 1000:.1f} ms; target <= {TARGET_S_PER_INPUT * 1000:.0f} ms "
+          f"(10x the thesis's 0.1 s): {'met' if per_input <= TARGET_S_PER_INPUT else 'NOT met'}")
     x = mean[0] + (torch.linalg.cholesky(cov[0]) @ torch.randn(D, 200_000, generator=g, dtype=torch.float64)).T
     with torch.no_grad():
         mu, var = gp.predict(x)
