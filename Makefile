@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 BUDGET ?= cpu
 DEVICE ?=
 
-.PHONY: book test exercises bench jupyter clean
+.PHONY: book test models exercises bench jupyter clean
 
 $(BIN)/.installed: requirements.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +20,10 @@ book: $(BIN)/.installed
 test: $(BIN)/.installed
 	MPLBACKEND=Agg SDL_VIDEODRIVER=dummy LGP_BUDGET=ci $(BIN)/python -m pytest tests book solutions \
 		--nbval-lax --nbval-current-env -p no:cacheprovider
+
+## make models [BUDGET=cpu] [DEVICE=cuda]: retrain the stored models from scratch into models/
+models: $(BIN)/.installed
+	$(BIN)/python -m lgp_minimal models --budget $(BUDGET) $(if $(DEVICE),--device $(DEVICE))
 
 ## make exercises: regenerate exercises/ from solutions/
 exercises: $(BIN)/.installed

@@ -33,8 +33,9 @@ import torch
 import lgp_minimal.envs  # noqa: F401
 from lgp_minimal import get_budget, get_device
 from lgp_minimal.autoencoders import Autoencoder, train_autoencoder
-from lgp_minimal.latent_training import joint_data, train_joint
-from lgp_minimal.representation import LATENT_DIMS, VARIANTS, representation_data
+from lgp_minimal.latent_training import train_joint
+from lgp_minimal.recipes import joint_config, joint_data, representation_data
+from lgp_minimal.representation import LATENT_DIMS, VARIANTS
 
 PENDULUM = "lgp/Pendulum-v0"
 
@@ -61,10 +62,9 @@ def joint_epoch(budget, device, fraction: float, epochs: int, autoencoder) -> fl
     one_batch = -(-budget.joint_batch_size // budget.joint_transitions)     # sequences in a batch
     m = min(train.n_rollouts, max(one_batch, round(fraction * train.n_rollouts)))
     train, val = train.split(m)[0], val.split(max(1, round(val.n_rollouts * m / train.n_rollouts)))[0]
-    small = budget.replace(joint_sequences=m, joint_epochs=epochs,
-                           gp_evidence=max(1, round(budget.gp_evidence * m / budget.joint_sequences)))
-    _, h = train_joint(PENDULUM, train, val, small, seed=0, prediction=1.0, init_from=autoencoder,
-                       device=device, progress=False)
+    small = joint_config(budget, seed=0, prediction=1.0).replace(
+        epochs=epochs, evidence=max(1, round(budget.gp_evidence * m / budget.joint_sequences)))
+    _, h = train_joint(PENDULUM, train, val, small, init_from=autoencoder, device=device, progress=False)
     return _epoch_time(h) * budget.joint_sequences / m
 
 

@@ -28,7 +28,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import tqdm
 
-from .checkpoint import cpu_state, load_checkpoint, save_checkpoint
+from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, tensor_fingerprint
 from .nets import Decoder, Encoder, check_observations
 
 
@@ -71,6 +71,12 @@ class Autoencoder(nn.Module):
         self.variational, self.beta = bool(variational), float(beta)
         self.encoder = Encoder(latent_dim, probabilistic=self.variational, width=width)
         self.decoder = Decoder(latent_dim, width=width)
+
+    @property
+    def settings(self) -> dict:
+        """What defines the network and its objective (a checkpoint must match it)."""
+        return {"name": self.name, "variational": self.variational, "beta": self.beta,
+                "latent_dim": self.encoder.latent_dim, "width": self.encoder.width}
 
     @property
     def name(self) -> str:
@@ -147,6 +153,13 @@ def _check_training_args(train_obs, val_obs, epochs, batch_size, lr):
     return train_obs, val_obs
 
 
+def checkpoint_settings(model: Autoencoder, train_obs, val_obs, seed: int, batch_size: int,
+                        lr: float) -> dict:
+    """What a checkpoint of ``train_autoencoder`` must have been written with to be resumed."""
+    return {"seed": seed, "batch_size": batch_size, "lr": lr, "network": model.settings,
+            "data": tensor_fingerprint(torch.as_tensor(train_obs), torch.as_tensor(val_obs))}
+
+
 def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, batch_size: int,
                       lr: float = 1e-3, seed: int = 0, checkpoint: str | Path | None = None,
                       snapshot_epochs=(), device=None, progress: bool = True) -> dict:
@@ -157,7 +170,9 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
         epochs, batch_size, lr: Section 5.5 uses 2000, 1024, 1e-3.
         seed: seeds the minibatch order and the reparametrisation noise.
         checkpoint: file written after every epoch; if it exists, training resumes from it (a run
-            that was complete returns at once). Delete it to retrain.
+            that was complete returns at once; one with more ``epochs`` continues it). It is
+            refused (ValueError) if it was written for another network, objective, seed, batch
+            size, learning rate or other observations. Delete it to retrain.
         snapshot_epochs: epochs (1-based) after which the encoder's weights are kept, e.g. for
             plotting the latent space during training (Figs. 5.4, 5.5).
         device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU). The model and the
@@ -179,8 +194,9 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best_val_loss": float("inf"),
              "best_epoch": 0, "best_model": cpu_state(model), "snapshots": {}}
     path = Path(checkpoint) if checkpoint is not None else None
+    settings = {} if path is None else checkpoint_settings(model, train_obs, val_obs, seed, batch_size, lr)
     if path is not None and path.exists():
-        saved = load_checkpoint(path, {"seed": seed, "batch_size": batch_size, "lr": lr})
+        saved = load_checkpoint(path, settings)
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         generator.set_state(saved["generator"])
@@ -216,9 +232,9 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
         bar.set_postfix(train=f"{h['train_loss'][-1]:.1f}", val=f"{val['loss']:.1f}",
                         best=state["best_epoch"])
         if path is not None:
-            save_checkpoint({**state, "model": cpu_state(model), "optimizer": optimizer.state_dict(),
-                          "generator": generator.get_state(), "seed": seed,
-                          "batch_size": batch_size, "lr": lr}, path)
+            save_checkpoint({**state, **settings, "model": cpu_state(model),
+                             "optimizer": optimizer.state_dict(), "generator": generator.get_state()},
+                            path)
     model.to("cpu")
     model.load_state_dict(state["best_model"])
     model.eval()

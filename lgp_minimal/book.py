@@ -8,8 +8,10 @@ progress per cell, prints per-chapter wall times, and writes
     build/html/<chapter>.html         one page per chapter
     build/html/index.html             the chapter list and the results summary
     build/results/<chapter>.json      the numbers each chapter recorded (lgp_minimal.results)
-    build/results/SUMMARY.md          every recorded number beside the thesis's, with its budget
-                                      and the chapter's wall time (also for chapters built earlier)
+    build/chapter_times.json          each chapter's build: wall time, budget, device, status, date
+                                      (a build with --only updates its chapters and keeps the rest)
+    build/results/SUMMARY.md          the chapters' build times and their total, then every
+                                      recorded number beside the thesis's, with its budget
 
 A failing cell is reported with its chapter, cell number and error; the other chapters still run
 and the command exits non-zero.
@@ -17,6 +19,7 @@ and the command exits non-zero.
 from __future__ import annotations
 
 import html
+import json
 import os
 import time
 from dataclasses import dataclass
@@ -160,13 +163,30 @@ def _md(v) -> str:
     return "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/")
 
 
-def write_summary(results: list[dict], target: Path) -> None:
-    """SUMMARY.md: the chapters' budgets and wall times, then every row beside the thesis."""
-    lines = ["# Results summary", "", "| chapter | budget | wall time (s) | written |", "|---|---|---|---|"]
-    lines += [f"| {r['chapter']} | {r['budget']} | {r['wall_time_s']:.0f} | {r.get('written', '')} |" for r in results]
-    total = sum(r["wall_time_s"] for r in results)
-    lines += [f"| total | | {total:.0f} | |", "", "| chapter | quantity | ours | thesis | budget | note |",
-              "|---|---|---|---|---|---|"]
+def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, target: Path) -> dict:
+    """Record this build's chapters in ``chapter_times.json`` (keeping chapters built earlier)."""
+    times = json.loads(target.read_text()) if target.exists() else {}
+    for r in runs:
+        times[r.name] = {"seconds": round(r.seconds, 1), "budget": budget_name, "device": device,
+                         "status": "ok" if r.error is None else f"FAILED: {r.error}",
+                         "built": time.strftime("%Y-%m-%d %H:%M")}
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(dict(sorted(times.items())), indent=1) + "\n")
+    return times
+
+
+def write_summary(results: list[dict], target: Path, chapter_times: dict | None = None) -> None:
+    """SUMMARY.md: every chapter's build (time, budget, status) and the total, then every recorded
+    row beside the thesis."""
+    lines = ["# Results summary", ""]
+    if chapter_times:
+        lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
+        lines += [f"| {name} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
+                  f"{t['built']} |" for name, t in chapter_times.items()]
+        budgets = sorted({t["budget"] for t in chapter_times.values()})
+        total = sum(t["seconds"] for t in chapter_times.values())
+        lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
+    lines += ["| chapter | quantity | ours | thesis | budget | note |", "|---|---|---|---|---|---|"]
     lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
               f"{r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -195,7 +215,9 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
         status = "ok" if run.error is None else f"FAILED in {run.error}"
         tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
     write_index(runs, load_results(results_dir), budget.name, build_dir / "html" / "index.html")
-    write_summary(load_results(results_dir), results_dir / "SUMMARY.md")
+    times = update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
+    write_summary(load_results(results_dir), results_dir / "SUMMARY.md", times)
+    print(f"Chapter times: {results_dir / 'SUMMARY.md'} (this build: {sum(r.seconds for r in runs) / 60:.1f} min)")
     print(f"Pages: {build_dir / 'html' / 'index.html'}")
     failed = [r for r in runs if r.error is not None]
     for r in failed:

@@ -19,8 +19,11 @@ Cache: ``$LGP_CACHE`` or ``~/.cache/lgp`` (``$XDG_CACHE_HOME/lgp``), one .npz pe
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import warnings
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -29,6 +32,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import envs
+from .files import atomic_write
 
 DATA_VERSION = 1                 # bump when the generation changes, to invalidate caches
 CACHE_ENV_VAR = "LGP_CACHE"
@@ -128,6 +132,21 @@ class Rollouts:
         return tuple(self.subset(np.arange(a, b)) for a, b in zip(bounds[:-1], bounds[1:]))
 
 
+def rollouts_fingerprint(*rollouts: Rollouts) -> str:
+    """sha256 (16 hex digits) identifying rollouts: their collection settings, which rollouts of
+    the collected set they are, their pixel noise and actions (and frames when they were not
+    collected by ``collect_rollouts``). Checkpoints use it to refuse training on other data."""
+    h = hashlib.sha256()
+    for r in rollouts:
+        h.update(json.dumps({"config": r.config, "seed": r.seed, "noise": r.pixel_noise,
+                             "ids": np.asarray(r.rollout_ids).tolist()}, sort_keys=True,
+                            default=str).encode())
+        h.update(np.ascontiguousarray(r.actions).tobytes())
+        if not r.config:
+            h.update(np.ascontiguousarray(r.frames).tobytes())
+    return h.hexdigest()[:16]
+
+
 def _check_count(name, value):
     if not (isinstance(value, (int, np.integer)) and value >= 1):
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -158,17 +177,31 @@ def collect_rollouts(env_id: str, n_rollouts: int, length: int, seed: int, actio
                   env_kwargs={k: env_kwargs[k] for k in sorted(env_kwargs)}, version=DATA_VERSION)
     key = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:20]
     path = cache_dir() / f"{env_id.split('/')[-1]}-{key}.npz"
-    if cache and path.exists():
-        arrays = dict(np.load(path))
-    else:
+    arrays = _read_cache(path) if cache and path.exists() else None
+    if arrays is None:
         arrays = _generate(env_id, n_rollouts, length, seed, action_repeat, start, progress, env_kwargs)
         if cache:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
-            np.savez_compressed(tmp, **arrays)
-            tmp.replace(path)
+            buffer = io.BytesIO()
+            np.savez_compressed(buffer, **arrays)
+            atomic_write(path, buffer.getvalue())
     return Rollouts(env_id=env_id, seed=int(seed), pixel_noise=float(pixel_noise), config=config,
                     rollout_ids=np.arange(n_rollouts), **arrays)
+
+
+def _read_cache(path: Path) -> dict | None:
+    """The arrays of a cache file, or None (with a warning naming it) if it is damaged: the data
+    are then generated again and the file replaced."""
+    try:
+        with np.load(path) as f:
+            arrays = {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        warnings.warn(f"data cache {path} is damaged ({type(err).__name__}); generating it again")
+        return None
+    missing = {"frames", "states", "physical_states", "actions", "rewards"} - set(arrays)
+    if missing:
+        warnings.warn(f"data cache {path} lacks {sorted(missing)}; generating it again")
+        return None
+    return arrays
 
 
 def _generate(env_id, n, length, seed, action_repeat, start, progress, env_kwargs) -> dict:

@@ -17,16 +17,17 @@ measure for physical-state models (true renderer) and latent models (decoder).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .budget import Budget
-from .checkpoint import cpu_state, load_checkpoint, save_checkpoint
-from .data import Rollouts, cache_dir, collect_rollouts
+from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
+from .data import Rollouts, collect_rollouts, rollouts_fingerprint
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
@@ -37,13 +38,13 @@ GP_LR = (1e-5, 0.05)                                               # eta0, eta* 
 OBJECTIVES = {"mll": mll_objective, "kl": kl_objective}
 
 
-def joint_data(env_id: str, budget: Budget, seed: int = 0, progress: bool = True):
-    """Sequences of ``joint_transitions`` steps for training / validation / test (Section 5.7.2:
-    500 / 50 / 50 at the full budget), with the environment's action repeat."""
-    n = (budget.joint_sequences, budget.val_rollouts, budget.test_rollouts)
-    r = collect_rollouts(env_id, sum(n), budget.joint_transitions, seed=seed,
+def joint_data(env_id: str, sequences: int, val: int, test: int, transitions: int, seed: int = 0,
+               progress: bool = True) -> tuple[Rollouts, Rollouts, Rollouts]:
+    """Train / validation / test sequences of ``transitions`` steps each (Section 5.7.2: 500 / 50 /
+    50 sequences of 30 at the thesis's budget), with the environment's action repeat."""
+    r = collect_rollouts(env_id, sequences + val + test, transitions, seed=seed,
                          action_repeat=ACTION_REPEAT[env_id], progress=progress)
-    return r.split(*n)
+    return r.split(sequences, val, test)
 
 
 def frame_sse(decoded: torch.Tensor, frames_uint8: np.ndarray) -> np.ndarray:
@@ -80,19 +81,20 @@ def one_step_image_error(model: LatentGPDynamics, obs: torch.Tensor, actions, fr
     return float(frame_sse(decoded, frames[:, 2:].reshape(n * T, *frames.shape[2:])).mean())
 
 
-def train_separate(env_id: str, autoencoder, budget: Budget, seed: int = 0, action_repeat: int = 1,
+def train_separate(env_id: str, autoencoder, iterations: int, rollouts: int = 15, length: int = 75,
+                   seed: int = 0, action_repeat: int = 1,
                    progress: bool = True) -> tuple[LatentGPDynamics, dict, Rollouts]:
     """Section 5.7.1: a GP on the fixed latents of ``autoencoder`` (its encoder's mean).
 
-    Fits on ``dynamics_rollouts`` x ``dynamics_length`` random rollouts (15 x 75 in the thesis)
-    for ``dynamics_iterations`` Adam steps (lr 0.1), recording the 1-step latent RMSE on 5
+    Fits on ``rollouts`` x ``length`` random rollouts (15 x 75 in the thesis) for ``iterations``
+    Adam steps (lr 0.1, Section 5.6's priors and penalty), recording the 1-step latent RMSE on 5
     further rollouts. ``action_repeat``: of those rollouts, i.e. the GP's time step (the
     autoencoder itself is unchanged; 3 compares with the CartPole joint model on its own terms).
     Returns the model, the GP's history and the training rollouts.
     """
-    data = collect_rollouts(env_id, budget.dynamics_rollouts + 5, budget.dynamics_length,
-                            seed=1000 + seed, action_repeat=action_repeat, progress=progress)
-    train, val = data.split(budget.dynamics_rollouts, 5)
+    data = collect_rollouts(env_id, rollouts + 5, length, seed=1000 + seed,
+                            action_repeat=action_repeat, progress=progress)
+    train, val = data.split(rollouts, 5)
     model = LatentGPDynamics(autoencoder.encoder, autoencoder.decoder,
                              GPDynamics(autoencoder.encoder.latent_dim, train.actions.shape[-1]))
 
@@ -101,16 +103,70 @@ def train_separate(env_id: str, autoencoder, budget: Budget, seed: int = 0, acti
         return model.encode(obs).reshape(r.n_rollouts, r.length + 1, -1).numpy()
 
     history = model.gp_dynamics.fit(*transitions(latents(train), train.actions),
-                                    iterations=budget.dynamics_iterations, lr=0.1,
+                                    iterations=iterations, lr=0.1,
                                     validation=transitions(latents(val), val.actions), progress=progress)
     return model, history, train
 
 
-def _new_model(env_id: str, action_dim: int, budget: Budget, probabilistic: bool, init_from=None):
+@dataclass(frozen=True)
+class JointConfig:
+    """Every setting of a joint training run besides its data and its warm start (Section 5.7.2;
+    the thesis: 3000 epochs, batch 512, 2000 evidence transitions, width 32).
+
+    epochs, batch_size: over minibatches of transitions. evidence: transitions in the GP's
+    evidence. width: channel scale of the networks (``nets``). seed: initialisation, evidence
+    subset, minibatch order and noise. objective: "mll" (Eq. 4.4.15, the thesis's) or "kl"
+    (Eq. 4.4.6; needs ``probabilistic``). probabilistic: Gaussian encoder instead of the Dirac one.
+    prediction: weight of the one-step prediction term of ``objectives.mll_objective`` (0: the
+    thesis's objective). turn_epoch: E of Eq. (5.7.1) (None: a third of ``epochs``, as the
+    thesis's 1000 of 3000). lr: Adam's for the networks; gp_lr: (eta0, eta*) of Eq. (5.7.1).
+    """
+
+    epochs: int
+    batch_size: int
+    evidence: int
+    width: int
+    seed: int = 0
+    objective: str = "mll"
+    probabilistic: bool = False
+    prediction: float = 0.0
+    turn_epoch: float | None = None
+    lr: float = 1e-3
+    gp_lr: tuple[float, float] = GP_LR
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "evidence", "width"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"JointConfig.{name} must be a positive integer, got {value!r}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {list(OBJECTIVES)}, got {self.objective!r}")
+        if self.prediction and self.objective != "mll":
+            raise ValueError("the prediction term is part of the MLL objective; use objective='mll'")
+        if self.objective == "kl" and not self.probabilistic:
+            raise ValueError("the KL objective needs probabilistic=True (Section 4.4.1)")
+        if not (np.isfinite(self.prediction) and self.prediction >= 0):
+            raise ValueError(f"prediction must be a number >= 0, got {self.prediction!r}")
+
+    @property
+    def turn(self) -> float:
+        """E of Eq. (5.7.1) as used: ``turn_epoch``, or a third of the epochs (at least 1)."""
+        return self.turn_epoch if self.turn_epoch is not None else max(1.0, self.epochs / 3)
+
+    def replace(self, **changes) -> "JointConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bool,
+                     init_from=None) -> LatentGPDynamics:
+    """An untrained latent model of ``env_id``'s latent size (its GP has no evidence yet);
+    ``init_from``: an ``Autoencoder`` whose encoder and decoder weights it starts from (a warm start
+    from Section 5.5, beyond the thesis; a Gaussian encoder's log-variance head is not copied into a
+    Dirac encoder)."""
     J = LATENT_DIMS[env_id]
-    encoder = Encoder(J, probabilistic=probabilistic, width=budget.ae_width)
-    decoder = Decoder(J, width=budget.ae_width)
-    if init_from is not None:                       # warm start from a Section 5.5 autoencoder
+    encoder = Encoder(J, probabilistic=probabilistic, width=width)
+    decoder = Decoder(J, width=width)
+    if init_from is not None:
         enc_state = {k: v for k, v in init_from.encoder.state_dict().items()
                      if k in encoder.state_dict() and v.shape == encoder.state_dict()[k].shape}
         encoder.load_state_dict(enc_state, strict=False)
@@ -118,21 +174,28 @@ def _new_model(env_id: str, action_dim: int, budget: Budget, probabilistic: bool
     return LatentGPDynamics(encoder, decoder, GPDynamics(J, action_dim))
 
 
-def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, seed: int = 0,
-                objective: str = "mll", probabilistic: bool = False, init_from=None,
-                turn_epoch: float | None = None, prediction: float = 0.0,
+def checkpoint_settings(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig,
+                        init_from=None) -> dict:
+    """What a checkpoint of ``train_joint`` must have been written with to be resumed: the
+    configuration but its epochs (a longer run continues a shorter one; the schedule's turning
+    epoch must agree), the data and the warm start."""
+    return {"config": {**dataclasses.asdict(config.replace(epochs=1, turn_epoch=None)), "turn": config.turn},
+            "env_id": env_id, "data": rollouts_fingerprint(train, val),
+            "init_from": None if init_from is None else state_fingerprint(init_from)}
+
+
+def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig, init_from=None,
                 checkpoint: str | Path | None = None, device=None,
                 progress: bool = True) -> tuple[LatentGPDynamics, dict]:
     """Section 5.7.2. Returns the model (best validation epoch, evidence set) and its history.
 
     Args:
         train, val: sequences from :func:`joint_data`.
-        objective: "mll" (Eq. 4.4.15, the thesis's) or "kl" (Eq. 4.4.6; needs probabilistic).
-        probabilistic: Gaussian encoder instead of the Dirac (deterministic) one.
+        config: the run's settings (:class:`JointConfig`).
         init_from: an ``Autoencoder`` to start the encoder and decoder from (beyond the thesis).
-        turn_epoch: E of Eq. (5.7.1); default a third of ``joint_epochs`` (thesis: 1000 of 3000).
-        prediction: weight of the one-step prediction term of ``objectives.mll_objective``
-            (beyond the thesis; 0 is the thesis's objective; MLL objective only).
+        checkpoint: file written after every epoch; if it exists, training resumes from it. It is
+            refused (ValueError) if it was written with other settings, other data or another warm
+            start; a run with more ``epochs`` continues a finished one.
         device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU): the networks,
             the GP and the sequences move there; the returned model, its evidence and the
             checkpoint are on the CPU. Minibatch order and noise come from a CPU generator.
@@ -140,24 +203,22 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
     ``val_one_step`` (1-step frame SSE on ``val``), ``gp_lr``, ``lengthscale`` (E, S + A),
     ``outputscale`` (E,), ``noise`` (E,), ``epoch_time_s``; ``best_epoch``.
     """
-    if objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {list(OBJECTIVES)}, got {objective!r}")
-    if prediction and objective != "mll":
-        raise ValueError("the prediction term is part of the MLL objective; use objective='mll'")
-    if objective == "kl" and not probabilistic:
-        raise ValueError("the KL objective needs probabilistic=True (Section 4.4.1)")
-    epochs, batch = budget.joint_epochs, budget.joint_batch_size
-    turn = turn_epoch if turn_epoch is not None else max(1.0, epochs / 3)
+    if not isinstance(config, JointConfig):
+        raise TypeError(f"config must be a JointConfig (e.g. recipes.joint_config(budget)), got "
+                        f"{type(config).__name__}")
+    epochs, batch, seed = config.epochs, config.batch_size, config.seed
+    turn = config.turn
     torch.manual_seed(seed)
     device = torch.device("cpu" if device is None else device)
-    model = _new_model(env_id, train.actions.shape[-1], budget, probabilistic, init_from).to(device)
+    model = new_latent_model(env_id, train.actions.shape[-1], config.width, config.probabilistic,
+                             init_from).to(device)
     obs = torch.from_numpy(train.observations).to(device)                 # (n, T + 1, 6, H, W)
     acts = torch.from_numpy(train.actions.astype(np.float32)).to(device)
     val_obs = torch.from_numpy(val.observations).to(device)
     n, T = acts.shape[:2]
     N = n * T
     generator = torch.Generator().manual_seed(seed)
-    evidence = torch.randperm(N, generator=generator)[:budget.gp_evidence]
+    evidence = torch.randperm(N, generator=generator)[:config.evidence]
     ev_i, ev_t = evidence // T, evidence % T
 
     def set_evidence():
@@ -165,14 +226,13 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
 
     set_evidence()
     nets = list(model.encoder.parameters()) + list(model.decoder.parameters())
-    opt_nets = torch.optim.Adam(nets, lr=1e-3)
-    opt_gp = torch.optim.Adam(model.gp_dynamics.gp.parameters(), lr=GP_LR[0])
+    opt_nets = torch.optim.Adam(nets, lr=config.lr)
+    opt_gp = torch.optim.Adam(model.gp_dynamics.gp.parameters(), lr=config.gp_lr[0])
     keys = ("loss", "reconstruction", "mll_per_point", "val_one_step", "gp_lr", "lengthscale",
             "outputscale", "noise", "epoch_time_s")
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best": float("inf"), "best_epoch": 0,
              "best_model": cpu_state(model)}
-    settings = {"seed": seed, "objective": objective, "probabilistic": probabilistic, "batch": batch,
-                "prediction": prediction}
+    settings = checkpoint_settings(env_id, train, val, config, init_from)
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         saved = load_checkpoint(path, settings)
@@ -181,12 +241,13 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
         opt_gp.load_state_dict(saved["opt_gp"])
         generator.set_state(saved["generator"])
         state = {k: saved[k] for k in state}
-    fn = OBJECTIVES[objective]
-    bar = tqdm(range(state["epoch"], epochs), desc=f"joint {objective}", initial=state["epoch"],
+    fn = OBJECTIVES[config.objective]
+    prediction = config.prediction
+    bar = tqdm(range(state["epoch"], epochs), desc=f"joint {config.objective}", initial=state["epoch"],
                total=epochs, disable=not progress, leave=False)
     for epoch in bar:
         t0 = time.perf_counter()
-        lr_gp = logistic_lr(epoch, *GP_LR, turn_epoch=turn)
+        lr_gp = logistic_lr(epoch, *config.gp_lr, turn_epoch=turn)
         for group in opt_gp.param_groups:
             group["lr"] = lr_gp
         model.train()
@@ -235,32 +296,3 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, budget: Budget, see
     return model, history
 
 
-JOINT_AUTOENCODER = {"lgp/Pendulum-v0": "AE", "lgp/CartPole-v0": "VAE"}   # Section 5.7.1's choice
-BOOK_PREDICTION = 1.0          # the weight of the one-step prediction term in the book's joint model
-
-
-def joint_checkpoint(env_id: str, budget: Budget, tag: str, seed: int) -> Path:
-    """Where a joint model of the Section 5.7 chapter is cached (``tag`` names the variant, e.g.
-    "mll-pred-warm"); deleting the file retrains it."""
-    name = (f"{env_id.split('/')[-1]}-joint-{tag}-w{budget.ae_width}-n{budget.joint_sequences}"
-            f"-b{budget.joint_batch_size}-ev{budget.gp_evidence}-e{budget.joint_epochs}-seed{seed}-v1.pt")
-    return cache_dir() / "models" / name
-
-
-def book_joint_model(env_id: str, budget: Budget, seed: int, device=None, progress: bool = True):
-    """The joint model the Section 5.7 chapter selects, for the control and transfer chapters:
-    MLL objective with the one-step prediction term, warm-started from the Section 5.5 AE
-    (Pendulum) or VAE (CartPole) of seed ``budget.ae_seeds[0]``, on ``joint_data(env_id, budget,
-    seed=0)``. Loaded from its checkpoint when the chapter has trained it (else trained now, on
-    ``device``). Returns (model, history, (train, val, test)), the model on the CPU."""
-    from .representation import representation_data, train_variant
-
-    splits = joint_data(env_id, budget, seed=0, progress=progress)
-    autoencoder, _ = train_variant(env_id, JOINT_AUTOENCODER[env_id],
-                                   representation_data(env_id, budget, seed=0), budget,
-                                   seed=budget.ae_seeds[0], device=device)
-    model, history = train_joint(env_id, splits[0], splits[1], budget, seed=seed, init_from=autoencoder,
-                                 prediction=BOOK_PREDICTION,
-                                 checkpoint=joint_checkpoint(env_id, budget, "mll-pred-warm", seed),
-                                 device=device, progress=progress)
-    return model, history, splits

@@ -1,24 +1,21 @@
 """Dynamics-unaware representation learning (Section 5.5): the AE / VAE / beta-VAE variants of
-Tables 5.1 and 5.2, their data, training with cached checkpoints, and their evaluation.
+Tables 5.1 and 5.2, their data and their evaluation.
 
-The chapter *Representation learning* trains every variant for every seed of the budget; the
-separate (two-stage) latent GP model of Section 5.7.1 reuses the AE (Pendulum) and the VAE
-(CartPole) trained here, found by the same checkpoint name.
+The book's models of every variant and seed are ``recipes.autoencoder_recipe``s (stored with the
+book, or trained with ``autoencoders.train_autoencoder``); the separate (two-stage) latent GP model
+of Section 5.7.1 reuses the AE (Pendulum) and the VAE (CartPole).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from .autoencoders import Autoencoder, encode, reconstruct, train_autoencoder
-from .budget import Budget
-from .data import Rollouts, cache_dir, collect_rollouts
+from .autoencoders import Autoencoder, encode, reconstruct
+from .data import Rollouts, collect_rollouts
 from .metrics import reconstruction_error, svr_regression_error
 
-MODEL_VERSION = 1               # bump when training changes, to invalidate cached checkpoints
 LATENT_DIMS = {"lgp/Pendulum-v0": 3, "lgp/CartPole-v0": 5}     # Section 5.5
 # name -> (variational, beta), in the order of Tables 5.1 and 5.2
 VARIANTS = {"VAE": (True, 1.0), "beta-VAE, beta=10": (True, 10.0), "beta-VAE, beta=100": (True, 100.0),
@@ -61,42 +58,12 @@ class RepresentationData:
         return s.reshape(-1, s.shape[-1])
 
 
-def representation_data(env_id: str, budget: Budget, seed: int = 0, progress: bool = True) -> RepresentationData:
-    """Random-action rollouts (Section 5.2) split by rollout into train / val / test (Section 5.5)."""
-    n = (budget.train_rollouts, budget.val_rollouts, budget.test_rollouts)
-    rollouts = collect_rollouts(env_id, sum(n), budget.rollout_length, seed=seed, progress=progress)
-    return RepresentationData(*rollouts.split(*n))
-
-
-def checkpoint_path(env_id: str, variant: str, budget: Budget, seed: int) -> Path:
-    """Where a variant's training run is cached (deleting it retrains)."""
-    tag = (f"{env_id.split('/')[-1]}-{variant.replace(', ', '-').replace('=', '')}-w{budget.ae_width}"
-           f"-n{budget.train_rollouts}x{budget.rollout_length}-b{budget.ae_batch_size}"
-           f"-e{budget.ae_epochs}-seed{seed}-v{MODEL_VERSION}")
-    return cache_dir() / "models" / f"{tag}.pt"
-
-
-def train_variant(env_id: str, variant: str, data: RepresentationData, budget: Budget, seed: int,
-                  snapshot_epochs=(), cache: bool = True, device=None, progress: bool = True):
-    """Train one row of Table 5.1 / 5.2 (Adam 1e-3, model selection on validation loss).
-
-    Returns ``(model, history)`` (the model on the CPU; ``device``: where it trains, see
-    ``train_autoencoder``); with ``cache`` the run is checkpointed under :func:`checkpoint_path`,
-    resumed if interrupted and reused once complete.
-    """
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
-    if env_id not in LATENT_DIMS:
-        raise ValueError(f"unknown env_id {env_id!r}; choose one of {list(LATENT_DIMS)}")
-    variational, beta = VARIANTS[variant]
-    torch.manual_seed(seed)
-    model = Autoencoder(LATENT_DIMS[env_id], variational=variational, beta=beta, width=budget.ae_width)
-    history = train_autoencoder(
-        model, data.observations("train"), data.observations("val"), epochs=budget.ae_epochs,
-        batch_size=budget.ae_batch_size, lr=1e-3, seed=seed, snapshot_epochs=snapshot_epochs,
-        checkpoint=checkpoint_path(env_id, variant, budget, seed) if cache else None, device=device,
-        progress=progress)
-    return model, history
+def representation_data(env_id: str, train: int, val: int, test: int, length: int, seed: int = 0,
+                        progress: bool = True) -> RepresentationData:
+    """Random-action rollouts (Section 5.2) of ``length`` steps, split by rollout into ``train`` /
+    ``val`` / ``test`` rollouts (Section 5.5)."""
+    rollouts = collect_rollouts(env_id, train + val + test, length, seed=seed, progress=progress)
+    return RepresentationData(*rollouts.split(train, val, test))
 
 
 def evaluate_variant(model: Autoencoder, data: RepresentationData) -> dict:

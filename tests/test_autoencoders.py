@@ -204,23 +204,43 @@ def test_svr_error_small_for_informative_latents_large_for_noise():
 
 def test_representation_variants_train_cache_and_evaluate(tmp_path, monkeypatch):
     from lgp_minimal import get_budget
-    from lgp_minimal.representation import (VARIANTS, checkpoint_path, evaluate_variant,
-                                            representation_data, train_variant)
+    from lgp_minimal.recipes import autoencoder_recipe, representation_data
+    from lgp_minimal.trained_models import checkpoint_file, get_model
+    from lgp_minimal.representation import VARIANTS, evaluate_variant
 
     monkeypatch.setenv("LGP_CACHE", str(tmp_path))
+    monkeypatch.setenv("LGP_STORE", str(tmp_path / "empty-store"))
     budget = get_budget("ci").replace(train_rollouts=3, val_rollouts=2, test_rollouts=2,
                                       rollout_length=10, ae_epochs=1)
     data = representation_data("lgp/Pendulum-v0", budget, progress=False)
     assert data.observations("train").shape == (33, 6, 64, 64) and data.states("test").shape == (22, 3)
-    model, history = train_variant("lgp/Pendulum-v0", "AE", data, budget, seed=0, progress=False)
-    path = checkpoint_path("lgp/Pendulum-v0", "AE", budget, 0)
-    assert path.exists() and path.is_relative_to(tmp_path) and not model.variational
-    again, _ = train_variant("lgp/Pendulum-v0", "AE", data, budget, seed=0, progress=False)
-    for k, v in model.state_dict().items():
-        torch.testing.assert_close(again.state_dict()[k], v, rtol=0, atol=0)   # reused, not retrained
-    result = evaluate_variant(model, data)
+    recipe = autoencoder_recipe("lgp/Pendulum-v0", "AE", budget, seed=0)
+    got = get_model(recipe, progress=False)
+    path = checkpoint_file(recipe)
+    assert got.source == "trained" and path.exists() and path.is_relative_to(tmp_path)
+    assert not got.model.variational
+    again = get_model(recipe, progress=False)
+    assert again.source == "cache"
+    for k, v in got.model.state_dict().items():
+        torch.testing.assert_close(again.model.state_dict()[k], v, rtol=0, atol=0)   # reused, not retrained
+    result = evaluate_variant(got.model, data)
     assert set(result) == {"reconstruction", "regression", "regression_per_dim"}
     assert result["regression_per_dim"].shape == (3,)
     assert list(VARIANTS)[-1] == "AE" and VARIANTS["beta-VAE, beta=100"] == (True, 100.0)
     with pytest.raises(ValueError, match="unknown variant"):
-        train_variant("lgp/Pendulum-v0", "VQ-VAE", data, budget, seed=0)
+        autoencoder_recipe("lgp/Pendulum-v0", "VQ-VAE", budget, seed=0)
+
+
+def test_an_autoencoder_checkpoint_is_refused_for_another_network_or_other_data(tmp_path):
+    obs, _ = blobs(24)
+    obs_train, obs_val = obs[:16], obs[16:]
+    ckpt = tmp_path / "vae.pt"
+    torch.manual_seed(0)
+    train_autoencoder(Autoencoder(3, variational=True, beta=1.0, width=4), obs_train, obs_val, epochs=1,
+                      batch_size=8, checkpoint=ckpt, progress=False)
+    for model, data, what in ((Autoencoder(3, variational=True, beta=10.0, width=4), obs_train, "network"),
+                              (Autoencoder(3, variational=False, width=4), obs_train, "network"),
+                              (Autoencoder(3, variational=True, beta=1.0, width=8), obs_train, "network"),
+                              (Autoencoder(3, variational=True, beta=1.0, width=4), obs_train[:-1], "data")):
+        with pytest.raises(ValueError, match=f"other settings \\({what}\\)"):
+            train_autoencoder(model, data, obs_val, epochs=1, batch_size=8, checkpoint=ckpt, progress=False)

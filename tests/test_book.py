@@ -25,7 +25,12 @@ def test_book_builds_the_gp_chapter(tmp_path):
     record = json.loads((tmp_path / "results" / "03_3_gaussian_processes.json").read_text())
     assert record["budget"] == "ci" and record["rows"]
     summary = (tmp_path / "results" / "SUMMARY.md").read_text()
-    assert "| 03_3_gaussian_processes | ci |" in summary and "0.5043" in summary
+    assert "0.5043" in summary
+    times = json.loads((tmp_path / "chapter_times.json").read_text())
+    assert times["03_3_gaussian_processes"]["status"] == "ok" and times["03_3_gaussian_processes"]["seconds"] > 0
+    times_table = summary.split("| chapter | quantity")[0]
+    assert "| 03_3_gaussian_processes | " in times_table and "| ci | cpu | ok |" in times_table
+    assert "| total |" in times_table
     executed = nbformat.read(tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb", 4)
     assert not [o for c in executed.cells for o in c.get("outputs", []) if o.output_type == "error"]
 

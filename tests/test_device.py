@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 import torch
 
-from lgp_minimal import get_budget, get_device
+from lgp_minimal import get_device
 from lgp_minimal.autoencoders import Autoencoder, reparametrize, train_autoencoder
 from lgp_minimal.data import collect_rollouts
-from lgp_minimal.latent_training import train_joint
+from lgp_minimal.latent_training import JointConfig, train_joint
 
 needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
 # cuDNN convolutions run in TF32 by default on recent GPUs (about 3 decimal digits per product), so
 # after two epochs the GPU's validation losses agree with the CPU's to about a percent, not bitwise
 GPU_RTOL = 2e-2
-TINY = dict(joint_epochs=2, joint_batch_size=16, gp_evidence=20, ae_width=4)
+TINY = JointConfig(epochs=2, batch_size=16, evidence=20, width=4, seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +82,7 @@ def test_training_on_the_cpu_device_is_the_default(observations, sequences, tmp_
     for k, v in weights[0].items():
         assert torch.equal(v, weights[1][k]), k
     train, val = sequences
-    budget = get_budget("ci").replace(**TINY)
-    joint = [train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, device=d, progress=False)[0]
+    joint = [train_joint("lgp/Pendulum-v0", train, val, TINY, device=d, progress=False)[0]
              for d in (None, "cpu")]
     for k, v in joint[0].state_dict().items():
         assert torch.equal(v, joint[1].state_dict()[k]), k
@@ -119,11 +118,10 @@ def test_autoencoders_train_on_cuda_like_on_the_cpu(observations, tmp_path):
 def test_joint_models_train_on_cuda_like_on_the_cpu(sequences, tmp_path, objective, probabilistic,
                                                     prediction):
     train, val = sequences
-    budget = get_budget("ci").replace(**TINY)
+    config = TINY.replace(objective=objective, probabilistic=probabilistic, prediction=prediction)
     runs = {}
     for device in ("cpu", "cuda"):
-        model, h = train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, objective=objective,
-                               probabilistic=probabilistic, prediction=prediction, device=device,
+        model, h = train_joint("lgp/Pendulum-v0", train, val, config, device=device,
                                checkpoint=tmp_path / f"{objective}-{device}.pt", progress=False)
         gp = model.gp_dynamics.gp
         assert _devices(list(model.parameters()) + [gp.train_x, gp.train_y]) == {"cpu"}
@@ -131,7 +129,6 @@ def test_joint_models_train_on_cuda_like_on_the_cpu(sequences, tmp_path, objecti
         assert model.predict_mean(s, torch.zeros(len(s), 1)).device.type == "cpu"
         runs[device] = h["val_one_step"]
     np.testing.assert_allclose(runs["cuda"], runs["cpu"], rtol=GPU_RTOL)
-    resumed, h = train_joint("lgp/Pendulum-v0", train, val, budget.replace(joint_epochs=3), seed=0,
-                             objective=objective, probabilistic=probabilistic, prediction=prediction,
+    resumed, h = train_joint("lgp/Pendulum-v0", train, val, config.replace(epochs=3, turn_epoch=config.turn),
                              checkpoint=tmp_path / f"{objective}-cuda.pt", progress=False)
     assert len(h["val_one_step"]) == 3 and np.isfinite(h["val_one_step"]).all()

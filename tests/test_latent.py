@@ -7,11 +7,10 @@ import pytest
 import torch
 from torch.distributions import Normal
 
-from lgp_minimal import get_budget
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, LatentGPDynamics
 from lgp_minimal.gp import GP, IdentityMean
-from lgp_minimal.latent_training import latent_multistep_errors, train_joint
+from lgp_minimal.latent_training import JointConfig, latent_multistep_errors, train_joint
 from lgp_minimal.nets import Decoder, Encoder
 from lgp_minimal.objectives import (gaussian_entropy, gp_predictive, kl_objective, logistic_lr,
                                     mll_objective)
@@ -122,22 +121,49 @@ def tiny_sequences():
 
 def test_a_tiny_joint_run_lowers_the_loss_and_resumes(tiny_sequences, tmp_path):
     train, val = tiny_sequences
-    budget = get_budget("ci").replace(joint_epochs=4, joint_batch_size=16, gp_evidence=20, ae_width=4)
-    model, h = train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, progress=False)
+    config = JointConfig(epochs=4, batch_size=16, evidence=20, width=4, seed=0)
+    model, h = train_joint("lgp/Pendulum-v0", train, val, config, progress=False)
     assert h["loss"].shape == (4,) and h["loss"][-1] < h["loss"][0]
     assert h["best_epoch"] == int(np.argmin(h["val_one_step"])) + 1
     assert model.gp_dynamics.gp.train_x.shape == (20, 4)
     err = latent_multistep_errors(model, val, horizon=5)
     assert err["image_sse"].shape == err["latent_rmse"].shape == (5,)
     ckpt = tmp_path / "joint.pt"
-    short = budget.replace(joint_epochs=2)
-    train_joint("lgp/Pendulum-v0", train, val, short, seed=0, progress=False, checkpoint=ckpt,
-                turn_epoch=4 / 3)
-    resumed, h2 = train_joint("lgp/Pendulum-v0", train, val, budget, seed=0, progress=False,
-                              checkpoint=ckpt)
+    train_joint("lgp/Pendulum-v0", train, val, config.replace(epochs=2, turn_epoch=4 / 3), progress=False,
+                checkpoint=ckpt)
+    resumed, h2 = train_joint("lgp/Pendulum-v0", train, val, config, progress=False, checkpoint=ckpt)
     np.testing.assert_allclose(h2["loss"], h["loss"], rtol=1e-6)
     for k, v in model.state_dict().items():
         torch.testing.assert_close(resumed.state_dict()[k], v, rtol=1e-6, atol=1e-7)
+
+
+def test_a_joint_checkpoint_is_refused_for_other_settings_data_or_warm_start(tiny_sequences, tmp_path):
+    from lgp_minimal.autoencoders import Autoencoder
+
+    train, val = tiny_sequences
+    config = JointConfig(epochs=1, batch_size=16, evidence=20, width=4, seed=0, turn_epoch=1.0)
+    ckpt = tmp_path / "joint.pt"
+    train_joint("lgp/Pendulum-v0", train, val, config, progress=False, checkpoint=ckpt)
+    other_data = collect_rollouts("lgp/Pendulum-v0", 6, 8, seed=4, cache=False, progress=False).split(4, 2)
+    torch.manual_seed(0)
+    warm = Autoencoder(3, variational=False, width=4)
+    for kwargs, what in (({"config": config.replace(seed=1)}, "config"),
+                         ({"config": config.replace(prediction=1.0)}, "config"),
+                         ({"config": config.replace(turn_epoch=2.0)}, "config"),
+                         ({"train": other_data[0]}, "data"),
+                         ({"init_from": warm}, "init_from")):
+        args = {"train": train, "val": val, "config": config, **kwargs}
+        with pytest.raises(ValueError, match=f"other settings \\({what}\\)"):
+            train_joint("lgp/Pendulum-v0", progress=False, checkpoint=ckpt, **args)
+    with pytest.raises(ValueError, match="prediction term is part of the MLL"):
+        config.replace(objective="kl", probabilistic=True, prediction=1.0)
+    with pytest.raises(ValueError, match="JointConfig.epochs must be a positive integer"):
+        config.replace(epochs=0)
+    with pytest.raises(TypeError, match="config must be a JointConfig"):
+        train_joint("lgp/Pendulum-v0", train, val, {"epochs": 1}, progress=False)
+    ckpt.write_bytes(b"PK\x03\x04 not a checkpoint")
+    with pytest.raises(ValueError, match="joint.pt is damaged or not a torch file.*delete it"):
+        train_joint("lgp/Pendulum-v0", train, val, config, progress=False, checkpoint=ckpt)
 
 
 def test_prediction_term_decodes_the_gp_prediction_of_the_second_half():

@@ -1,0 +1,235 @@
+"""The book's recipes: which trained models the chapters use at a budget, and every setting that
+makes each one what it is.
+
+A recipe is one model of the book, e.g. the Pendulum AE of seed 1 in Table 5.1 at the ``cpu``
+budget: every setting that changes its weights or hyperparameters (how its data are collected,
+the network, the objective, the optimiser, epochs and seeds, and the recipe it starts from) as a
+JSON configuration, named by its key (``store.artefact_key``). Five kinds:
+
+- "autoencoder": a row of Table 5.1 / 5.2 (``autoencoders.train_autoencoder``, Section 5.5);
+- "joint": a joint latent GP model of Section 5.7.2 (``latent_training.train_joint``);
+- "physical_gp": a GP dynamics model on physical states (``GPDynamics.fit``, Section 5.6);
+- "separate": the two-stage model of Section 5.7.1 (``latent_training.train_separate``);
+- "refit": a joint model's GP hyperparameters refit on its evidence (``GPDynamics.refit``).
+
+:func:`book_recipes` lists every model the chapters request at a budget; ``trained_models``
+returns the model of a recipe (from the store that ships with the book, the reader's cache, or
+training now). This is the only module that turns a ``Budget`` into training settings: the training
+loops take small configurations (``train_autoencoder``'s arguments, ``latent_training.JointConfig``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+
+from . import store
+from .budget import Budget
+from .data import DATA_VERSION, Rollouts, collect_rollouts
+from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
+from .latent_training import ACTION_REPEAT, JointConfig
+from .representation import LATENT_DIMS, VARIANTS, RepresentationData
+
+MODEL_VERSION = 1            # bump when the training code changes the weights a recipe produces
+STORED_BUDGET = "cpu"        # the budget whose models ship in the store
+PENDULUM, CARTPOLE = "lgp/Pendulum-v0", "lgp/CartPole-v0"
+ENVS = (PENDULUM, CARTPOLE)
+JOINT_AUTOENCODER = {PENDULUM: "AE", CARTPOLE: "VAE"}     # Section 5.7.1's choice, also the warm start
+BOOK_PREDICTION = 1.0        # the weight of the one-step prediction term in the book's joint model
+SNAPSHOT_VARIANTS = ("AE", "VAE")    # Figs. 5.4 / 5.5: their latent spaces during training (Pendulum)
+PIXEL_NOISE = 0.01                   # Section 5.2
+PHYSICAL_DATA_SEED = 2000            # the random rollouts every chapter fits its physical-state GP on
+GP_FIT = {"lr": 0.1, "outputscale_prior": list(OUTPUTSCALE_PRIOR),      # Section 5.6's fit
+          "lengthscale_prior": list(LENGTHSCALE_PRIOR), "snr_penalty": True, "noise_bound": 1e-4}
+
+
+# ----- data ----------------------------------------------------------------------------------------
+def representation_spec(env_id: str, budget: Budget, seed: int = 0) -> dict:
+    """How the rollouts of Section 5.5 are collected (train / validation / test rollouts)."""
+    return {"env_id": env_id, "split": [budget.train_rollouts, budget.val_rollouts, budget.test_rollouts],
+            "length": budget.rollout_length, "seed": seed, "action_repeat": 1,
+            "pixel_noise": PIXEL_NOISE, "data_version": DATA_VERSION}
+
+
+def joint_spec(env_id: str, budget: Budget, seed: int = 0) -> dict:
+    """How the sequences of Section 5.7.2 are collected (train / validation / test sequences)."""
+    return {"env_id": env_id, "split": [budget.joint_sequences, budget.val_rollouts, budget.test_rollouts],
+            "length": budget.joint_transitions, "seed": seed, "action_repeat": ACTION_REPEAT[env_id],
+            "pixel_noise": PIXEL_NOISE, "data_version": DATA_VERSION}
+
+
+def physical_spec(env_id: str, budget: Budget, action_repeat: int = 1) -> dict:
+    """The random rollouts a physical-state GP is fitted on (Section 5.6: 15 x 75)."""
+    return {"env_id": env_id, "split": [budget.dynamics_rollouts], "length": budget.dynamics_length,
+            "seed": PHYSICAL_DATA_SEED, "action_repeat": action_repeat, "pixel_noise": PIXEL_NOISE,
+            "data_version": DATA_VERSION}
+
+
+def rollouts(spec: dict, progress: bool = True) -> tuple[Rollouts, ...]:
+    """The splits a data spec describes (collected once, then read from the data cache)."""
+    if spec["data_version"] != DATA_VERSION:
+        raise ValueError(f"data spec of version {spec['data_version']}, the library generates "
+                         f"version {DATA_VERSION}")
+    r = collect_rollouts(spec["env_id"], sum(spec["split"]), spec["length"], seed=spec["seed"],
+                         action_repeat=spec["action_repeat"], pixel_noise=spec["pixel_noise"],
+                         progress=progress)
+    return r.split(*spec["split"])
+
+
+def representation_data(env_id: str, budget: Budget, seed: int = 0,
+                        progress: bool = True) -> RepresentationData:
+    """The train / validation / test rollouts of Section 5.5 at ``budget``."""
+    return RepresentationData(*rollouts(representation_spec(env_id, budget, seed), progress))
+
+
+def joint_data(env_id: str, budget: Budget, seed: int = 0,
+               progress: bool = True) -> tuple[Rollouts, Rollouts, Rollouts]:
+    """The train / validation / test sequences of Section 5.7.2 at ``budget``."""
+    return rollouts(joint_spec(env_id, budget, seed), progress)
+
+
+# ----- recipes -----------------------------------------------------------------------------------
+KINDS = ("autoencoder", "joint", "physical_gp", "separate", "refit")
+NETWORK_KINDS = ("autoencoder", "joint")      # trained for minutes in epochs, with checkpoints
+
+
+@dataclass(frozen=True, eq=False)
+class Recipe:
+    """One trained model of the book. ``kind``: one of :data:`KINDS`; ``config``: everything that
+    sets its weights (JSON); ``init_from``: the recipe it starts from or builds on, if any (the
+    warm start of a joint model, the autoencoder of a separate model, the joint model of a refit)."""
+
+    name: str
+    kind: str
+    config: dict = field(repr=False)
+    init_from: "Recipe | None" = field(default=None, repr=False)
+
+    @property
+    def spec(self) -> dict:
+        """The configuration the key is computed from (with the warm start's key)."""
+        return {"kind": self.kind, "config": self.config, "version": MODEL_VERSION,
+                "init_from": None if self.init_from is None else self.init_from.key}
+
+    @property
+    def key(self) -> str:
+        return store.artefact_key(self.spec)
+
+    @property
+    def slug(self) -> str:
+        """A file name: the name in lower case with dashes, and the key."""
+        return f"{re.sub(r'[^a-z0-9]+', '-', self.name.lower()).strip('-')}-{self.key}"
+
+    def __eq__(self, other):
+        return isinstance(other, Recipe) and other.key == self.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+
+def _env_name(env_id: str) -> str:
+    return env_id.split("/")[-1].split("-")[0]
+
+
+def _check_env(env_id: str):
+    if env_id not in LATENT_DIMS:
+        raise ValueError(f"unknown env_id {env_id!r}; choose one of {list(LATENT_DIMS)}")
+
+
+def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> Recipe:
+    """A row of Table 5.1 / 5.2: ``variant`` (a key of ``representation.VARIANTS``) trained with Adam
+    (lr 1e-3) on the rollouts of :func:`representation_spec`, model selection on validation loss.
+    The Pendulum AE and VAE of the first seed keep snapshots of their encoder (Figs. 5.4, 5.5)."""
+    _check_env(env_id)
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
+    variational, beta = VARIANTS[variant]
+    E = budget.ae_epochs
+    snapshots = []
+    if env_id == PENDULUM and variant in SNAPSHOT_VARIANTS and seed == budget.ae_seeds[0]:
+        snapshots = sorted({max(1, E // 10), max(1, E // 3), E})
+    config = {"env_id": env_id, "variant": variant, "variational": variational, "beta": float(beta),
+              "latent_dim": LATENT_DIMS[env_id], "width": budget.ae_width, "epochs": E,
+              "batch_size": budget.ae_batch_size, "lr": 1e-3, "seed": seed,
+              "snapshot_epochs": snapshots, "data": representation_spec(env_id, budget)}
+    return Recipe(f"{_env_name(env_id)} {variant}, seed {seed}", "autoencoder", config)
+
+
+def joint_config(budget: Budget, seed: int, **changes) -> JointConfig:
+    """The joint training settings of Section 5.7.2 at ``budget`` (the thesis's MLL objective)."""
+    return JointConfig(epochs=budget.joint_epochs, batch_size=budget.joint_batch_size,
+                       evidence=budget.gp_evidence, width=budget.ae_width, seed=seed, **changes)
+
+
+def joint_recipe(env_id: str, budget: Budget, seed: int, prediction: float = BOOK_PREDICTION) -> Recipe:
+    """The joint model of chapter 5.7 (and 5.8, 5.9): the MLL objective (Eq. 4.4.15) with the
+    one-step prediction term of weight ``prediction`` (0: the thesis's objective), warm-started
+    from the Section 5.5 AE (Pendulum) or VAE (CartPole) of the budget's first seed, on the
+    sequences of :func:`joint_spec`."""
+    _check_env(env_id)
+    config = {"env_id": env_id, "data": joint_spec(env_id, budget),
+              **dataclasses.asdict(joint_config(budget, seed, prediction=float(prediction)))}
+    warm = autoencoder_recipe(env_id, JOINT_AUTOENCODER[env_id], budget, budget.ae_seeds[0])
+    term = "with the prediction term" if prediction else "thesis objective"
+    return Recipe(f"{_env_name(env_id)} joint model ({term}), seed {seed}", "joint", config, warm)
+
+
+def training_config(recipe: Recipe) -> JointConfig:
+    """The ``JointConfig`` of a joint recipe (its configuration without the data and environment)."""
+    if recipe.kind != "joint":
+        raise ValueError(f"{recipe.name} is a {recipe.kind} recipe, not a joint one")
+    fields = {k: v for k, v in recipe.config.items() if k not in ("env_id", "data")}
+    return JointConfig(**{**fields, "gp_lr": tuple(fields["gp_lr"])})
+
+
+def _repeat(action_repeat: int) -> str:
+    return f", action repeat {action_repeat}" if action_repeat > 1 else ""
+
+
+def physical_gp_recipe(env_id: str, budget: Budget, action_repeat: int = 1) -> Recipe:
+    """Section 5.6's GP dynamics model on physical states, fitted on :func:`physical_spec`'s
+    rollouts (Adam, lr 0.1, ``dynamics_iterations`` steps, the priors, penalty and noise bound)."""
+    _check_env(env_id)
+    config = {"env_id": env_id, "data": physical_spec(env_id, budget, action_repeat),
+              "iterations": budget.dynamics_iterations, **GP_FIT}
+    return Recipe(f"{_env_name(env_id)} GP on physical states{_repeat(action_repeat)}", "physical_gp", config)
+
+
+def separate_recipe(env_id: str, budget: Budget, action_repeat: int = 1) -> Recipe:
+    """Section 5.7.1's separate model: the AE (Pendulum) or VAE (CartPole) of the first seed,
+    frozen, with a GP fitted on its latents of ``dynamics_rollouts`` x ``dynamics_length`` random
+    rollouts at ``action_repeat`` (``latent_training.train_separate``)."""
+    _check_env(env_id)
+    variant = JOINT_AUTOENCODER[env_id]
+    config = {"env_id": env_id, "iterations": budget.dynamics_iterations,
+              "rollouts": budget.dynamics_rollouts, "length": budget.dynamics_length, "seed": 0,
+              "action_repeat": action_repeat, "data_version": DATA_VERSION, **GP_FIT}
+    warm = autoencoder_recipe(env_id, variant, budget, budget.ae_seeds[0])
+    return Recipe(f"{_env_name(env_id)} separate model ({variant}){_repeat(action_repeat)}", "separate",
+                  config, warm)
+
+
+def refit_recipe(env_id: str, budget: Budget, seed: int) -> Recipe:
+    """The book's joint model of ``seed`` with its GP's hyperparameters refit on the exact MLL of
+    its evidence (``GPDynamics.refit``, ``dynamics_iterations`` steps; beyond the thesis)."""
+    joint = joint_recipe(env_id, budget, seed)
+    config = {"iterations": budget.dynamics_iterations, **GP_FIT}
+    return Recipe(f"{joint.name}, GP refit", "refit", config, joint)
+
+
+def book_recipes(budget: Budget) -> list[Recipe]:
+    """Every trained model the chapters request at ``budget``: the 2 x 6 x seeds autoencoders of
+    chapter 5.5 (Tables 5.1, 5.2); the joint models of chapter 5.7 (the thesis's objective for the
+    first seed, the book's for every seed on Pendulum, the first seed on CartPole), which chapters
+    5.8 and 5.9 reuse, with their GP refit (Pendulum); the separate models of 5.7; and the GPs on
+    physical states of 4.7, 5.7, 5.8 and 5.9."""
+    out = [autoencoder_recipe(env, v, budget, s) for env in ENVS for v in VARIANTS for s in budget.ae_seeds]
+    first = budget.joint_seeds[0]
+    out.append(joint_recipe(PENDULUM, budget, first, prediction=0.0))
+    out += [joint_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]
+    out.append(joint_recipe(CARTPOLE, budget, first))
+    out += [refit_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]
+    out += [separate_recipe(PENDULUM, budget), separate_recipe(CARTPOLE, budget),
+            separate_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
+    out += [physical_gp_recipe(PENDULUM, budget),
+            physical_gp_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
+    return out

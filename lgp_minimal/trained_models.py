@@ -1,0 +1,336 @@
+"""A recipe's trained model, from wherever it can come from fastest, and its stored form.
+
+:func:`get_model` returns the model of a ``recipes.Recipe``
+
+1. from the store that ships with the book (``models/``, its sha256 verified), unless
+   ``$LGP_RETRAIN`` is 1;
+2. else from the reader's cache, where an earlier run finished it (``~/.cache/lgp/models``: the
+   networks' checkpoints; ``~/.cache/lgp/fits``: fitted GPs, in the store's format);
+3. else by training it now with the library's training code; a network writes a checkpoint after
+   every epoch, so an interrupted run resumes.
+
+``python -m lgp_minimal models`` (``make models``) retrains the stored models from scratch with
+:func:`rebuild_store`; on the same CPU and library the files come out identical, bit for bit.
+"""
+from __future__ import annotations
+
+import copy
+import os
+import platform
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import store
+from .autoencoders import Autoencoder, train_autoencoder
+from .budget import Budget
+from .data import cache_dir
+from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .latent_training import new_latent_model, train_joint, train_separate
+from .recipes import (GP_FIT, NETWORK_KINDS, STORED_BUDGET, Recipe, RepresentationData, book_recipes,
+                      rollouts, training_config)
+
+RETRAIN_ENV_VAR = "LGP_RETRAIN"
+
+
+@dataclass
+class Obtained:
+    """A recipe's model with its training history. ``source``: "store" (shipped with the book),
+    "cache" (trained by an earlier run on this machine) or "trained" (now); ``seconds``: its
+    training time, and ``trained_on`` the machine (from the manifest for a stored model)."""
+
+    recipe: Recipe
+    model: torch.nn.Module
+    history: dict
+    source: str
+    seconds: float
+    trained_on: str = ""
+
+
+def retrain_requested() -> bool:
+    """``$LGP_RETRAIN`` is set to 1 (or true / yes): chapters train instead of loading the store."""
+    return os.environ.get(RETRAIN_ENV_VAR, "").strip().lower() in ("1", "true", "yes")
+
+
+def checkpoint_file(recipe: Recipe, folder: Path | None = None) -> Path:
+    """The reader's checkpoint of a network recipe (deleting it retrains that model)."""
+    return (folder or cache_dir() / "models") / f"{recipe.slug}.pt"
+
+
+def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: bool | None = None,
+              checkpoints: Path | None = None) -> Obtained:
+    """The model of ``recipe``: from the store, else the cache, else trained now (see the module
+    docstring), on the CPU. ``use_store``: None reads ``$LGP_RETRAIN``; ``device``: where a network
+    that must be trained trains; ``checkpoints``: a folder for the networks' checkpoints instead of
+    the cache's. Raises ``store.StoreError`` for a stored file that is damaged or holds another
+    model (it is never loaded, and nothing is trained in its place)."""
+    if use_store is None:
+        use_store = not retrain_requested()
+    if use_store:
+        found = store.load(recipe.key)
+        if found is not None:
+            payload, entry = found
+            model, history = from_payload(recipe, payload, device, progress)
+            return Obtained(recipe, model, history, "store", entry["trained"]["seconds"],
+                            entry["trained"]["machine"])
+    if recipe.kind not in NETWORK_KINDS:             # a GP fit: cached in the store's format
+        folder = cache_dir() / "fits"
+        found = store.load(recipe.key, folder)
+        if found is not None:
+            payload, entry = found
+            model, history = from_payload(recipe, payload, device, progress, use_store)
+            return Obtained(recipe, model, history, "cache", entry["trained"]["seconds"], machine())
+        model, history, seconds = train(recipe, None, device, progress, checkpoints, use_store)
+        store.save(to_payload(recipe, model, history), _entry(recipe, history, "", seconds, "cpu"), folder)
+        return Obtained(recipe, model, history, "trained", seconds, machine())
+    path = checkpoint_file(recipe, checkpoints)
+    finished = _finished(path, recipe)
+    model, history, seconds = train(recipe, path, device, progress, checkpoints, use_store)
+    return Obtained(recipe, model, history, "cache" if finished else "trained", seconds, machine())
+
+
+def _finished(path: Path, recipe: Recipe) -> bool:
+    if not path.exists():
+        return False
+    try:
+        return torch.load(path, weights_only=False, map_location="cpu").get("epoch") == recipe.config["epochs"]
+    except Exception:           # a damaged checkpoint: train() names it
+        return False
+
+
+def _base(recipe: Recipe, device, progress, checkpoints=None, use_store=None) -> torch.nn.Module:
+    """The model a recipe starts from or builds on."""
+    return get_model(recipe.init_from, device=device, progress=progress, use_store=use_store,
+                     checkpoints=checkpoints).model
+
+
+def _gp_dynamics(c: dict, S: int, A: int) -> GPDynamics:
+    return GPDynamics(S, A, outputscale_prior=tuple(c["outputscale_prior"]),
+                      lengthscale_prior=tuple(c["lengthscale_prior"]), snr_penalty=c["snr_penalty"],
+                      noise_bound=c["noise_bound"])
+
+
+def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool = True,
+          checkpoints: Path | None = None, use_store: bool | None = None):
+    """Train the model of ``recipe`` with the library's training code (a network resumes
+    ``checkpoint``). Returns (model, history, training seconds)."""
+    c = recipe.config
+    if recipe.kind == "autoencoder":
+        data = RepresentationData(*rollouts(c["data"], progress))
+        torch.manual_seed(c["seed"])
+        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"])
+        history = train_autoencoder(
+            model, data.observations("train"), data.observations("val"), epochs=c["epochs"],
+            batch_size=c["batch_size"], lr=c["lr"], seed=c["seed"],
+            snapshot_epochs=tuple(c["snapshot_epochs"]), checkpoint=checkpoint, device=device,
+            progress=progress)
+        return model, history, float(np.sum(history["epoch_time_s"]))
+    if recipe.kind == "joint":
+        warm = None if recipe.init_from is None else _base(recipe, device, progress, checkpoints, use_store)
+        train_r, val_r, _ = rollouts(c["data"], progress)
+        model, history = train_joint(c["env_id"], train_r, val_r, training_config(recipe), init_from=warm,
+                                     checkpoint=checkpoint, device=device, progress=progress)
+        return model, history, float(np.sum(history["epoch_time_s"]))
+    base = None if recipe.init_from is None else _base(recipe, device, progress, checkpoints, use_store)
+    t0 = time.perf_counter()
+    if recipe.kind == "physical_gp":
+        (data,) = rollouts(c["data"], progress)
+        model = _gp_dynamics(c, data.states.shape[-1], data.actions.shape[-1])
+        history = model.fit(*transitions(data.states, data.actions), iterations=c["iterations"],
+                            lr=c["lr"], progress=progress)
+    elif recipe.kind in ("separate", "refit"):
+        if any(c[k] != v for k, v in GP_FIT.items()):
+            raise ValueError(f"{recipe.name}: {recipe.kind} models fit with Section 5.6's settings "
+                             f"{GP_FIT}, not {({k: c[k] for k in GP_FIT})}")
+        if recipe.kind == "separate":
+            model, history, _ = train_separate(c["env_id"], base, c["iterations"], c["rollouts"], c["length"],
+                                               seed=c["seed"], action_repeat=c["action_repeat"],
+                                               progress=progress)
+        else:
+            model = copy.deepcopy(base)
+            history = model.gp_dynamics.refit(c["iterations"], lr=c["lr"], progress=progress)
+    else:
+        raise ValueError(f"unknown recipe kind {recipe.kind!r}")
+    return model, history, time.perf_counter() - t0
+
+
+# ----- stored form -------------------------------------------------------------------------------
+_UNSTORED = ("epoch_time_s",)      # wall-clock times: in the manifest, so that files reproduce
+
+
+def to_payload(recipe: Recipe, model: torch.nn.Module, history: dict) -> dict:
+    """The stored form of a trained model: its weights (a GP's hyperparameters and evidence; of a
+    separate or refit model only the GP, the networks are its base recipe's) and its history as
+    tensors, without the epoch times."""
+    arrays, extra = {}, {}
+    for k, v in history.items():
+        if k in _UNSTORED:
+            continue
+        if k == "snapshots":
+            extra["snapshots"] = {int(e): {n: t.clone() for n, t in s.items()} for e, s in v.items()}
+        elif isinstance(v, np.ndarray):
+            arrays[k] = torch.from_numpy(np.ascontiguousarray(v))
+        else:
+            extra[k] = v.item() if isinstance(v, np.generic) else v
+    stored = model.gp_dynamics if recipe.kind in ("separate", "refit") else model
+    state = {k: v.detach().cpu().clone() for k, v in stored.state_dict().items()}
+    return {"key": recipe.key, "name": recipe.name, "kind": recipe.kind, "state": state,
+            "history": arrays, **extra}
+
+
+def _gp_from_state(c: dict, state: dict, prefix: str = "") -> GPDynamics:
+    x, y = state[prefix + "gp.train_x"], state[prefix + "gp.train_y"]
+    S = y.shape[-1]
+    gp = _gp_dynamics({**GP_FIT, **c}, S, x.shape[-1] - S)
+    gp.set_data(x[:, :S], x[:, S:], y)
+    return gp
+
+
+def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = True,
+                 use_store: bool | None = None) -> tuple[torch.nn.Module, dict]:
+    """The model and history of a stored payload (the inverse of :func:`to_payload`)."""
+    c, state = recipe.config, payload["state"]
+    if recipe.kind == "autoencoder":
+        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"])
+        model.load_state_dict(state)
+    elif recipe.kind == "joint":
+        gp = _gp_from_state({}, state, "gp_dynamics.")
+        model = new_latent_model(c["env_id"], gp.action_dim, c["width"], c["probabilistic"])
+        model.gp_dynamics = gp
+        model.load_state_dict(state)
+    elif recipe.kind == "physical_gp":
+        model = _gp_from_state(c, state)
+        model.load_state_dict(state)
+    else:
+        base = _base(recipe, device, progress, use_store=use_store)
+        gp = _gp_from_state(c, state)
+        gp.load_state_dict(state)
+        if recipe.kind == "separate":
+            model = LatentGPDynamics(base.encoder, base.decoder, gp)
+        else:
+            model = copy.deepcopy(base)
+            model.gp_dynamics = gp
+    model.eval()
+    history = {k: v.numpy() for k, v in payload["history"].items()}
+    history.update({k: v for k, v in payload.items()
+                    if k not in ("key", "name", "kind", "state", "history", "format")})
+    return model, history
+
+
+def validation_figures(recipe: Recipe, history: dict) -> dict:
+    """The final validation numbers a manifest entry records."""
+    if recipe.kind == "autoencoder":
+        best = int(history["best_epoch"])
+        return {"best_epoch": best, "val_loss": float(history["val_loss"][best - 1]),
+                "val_reconstruction": float(history["val_reconstruction"][best - 1])}
+    if recipe.kind == "joint":
+        best = int(history["best_epoch"])
+        return {"best_epoch": best, "val_one_step_frame_error": float(history["val_one_step"][best - 1])}
+    out = {"final_mll_sum_over_gps": float(history["mll"][-1].sum()), "final_loss": float(history["loss"][-1])}
+    if "val_rmse" in history:
+        out["final_val_rmse"] = float(history["val_rmse"][-1])
+    return out
+
+
+def machine() -> str:
+    """This machine in words (for the manifest and the chapters' model tables)."""
+    return (f"{platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
+            f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
+
+
+def code_version() -> str:
+    """The git commit of the library (with "+changes" if the tree differs from it), or its version."""
+    from . import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "lgp_minimal"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return f"lgp_minimal {__version__}, commit {commit[:12]}" + (" +changes" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return f"lgp_minimal {__version__}"
+
+
+def _entry(recipe: Recipe, history: dict, budget_name: str, seconds: float, device: str,
+           trained_by: str | None = None) -> dict:
+    return {"name": recipe.name, "file": f"{recipe.slug}.pt", "kind": recipe.kind, "budget": budget_name,
+            "config": recipe.spec,
+            "trained": {"code": trained_by or code_version(), "machine": machine(), "device": device,
+                        "seconds": round(float(seconds), 1), "date": time.strftime("%Y-%m-%d")},
+            "validation": validation_figures(recipe, history)}
+
+
+def store_model(recipe: Recipe, model: torch.nn.Module, history: dict, budget_name: str,
+                seconds: float, device: str = "cpu", folder: Path | None = None,
+                trained_by: str | None = None) -> dict:
+    """Write a trained model into the store with its manifest entry; returns the entry."""
+    entry = _entry(recipe, history, budget_name, seconds, device, trained_by)
+    return store.save(to_payload(recipe, model, history), entry, folder)
+
+
+def rebuild_store(budget: Budget, names: list[str] | None = None, device=None,
+                  workdir: Path | None = None, progress: bool = True) -> list[tuple[Recipe, dict, bool | None]]:
+    """Retrain the book's models of ``budget`` from scratch (those whose name contains one of
+    ``names``, or all) and write them into the store, replacing their files and manifest entries.
+
+    Checkpoints go to ``workdir`` (default ``build/models-retrain``): an interrupted rebuild resumes
+    the network it was training. A model built on another (a joint model's warm start, a refit's
+    joint model) uses the store's copy of it, rebuilt first when both are chosen. Returns (recipe,
+    new entry, whether the new file is identical to the one it replaced: None if there was none)
+    per model, and adds a note saying so to the manifest."""
+    chosen = [r for r in book_recipes(budget) if not names or any(n in r.name for n in names)]
+    if not chosen:
+        raise ValueError(f"no model of the {budget.name!r} budget matches {names}; models are: "
+                         + "; ".join(r.name for r in book_recipes(budget)))
+    workdir = Path(workdir) if workdir else Path(__file__).resolve().parents[1] / "build" / "models-retrain"
+    device_name = str(torch.device("cpu" if device is None else device))
+    done = []
+    for recipe in chosen:
+        old = store.find(recipe.key)
+        model, history, seconds = train(recipe, checkpoint_file(recipe, workdir), device, progress,
+                                        checkpoints=workdir, use_store=True)
+        entry = store_model(recipe, model, history, budget.name, seconds, device=device_name)
+        same = None if old is None else old["sha256"] == entry["sha256"]
+        done.append((recipe, entry, same))
+        checkpoint_file(recipe, workdir).unlink(missing_ok=True)
+        if progress:
+            verdict = {None: "new", True: "identical to the stored file", False: "differs from the stored file"}
+            print(f"{recipe.name}: {seconds / 60:.1f} min, {verdict[same]}", flush=True)
+    compared = [same for _, _, same in done if same is not None]
+    manifest = store.read_manifest()
+    manifest["notes"].append(
+        f"{time.strftime('%Y-%m-%d')}: {len(done)} model(s) retrained from scratch by `python -m "
+        f"lgp_minimal models --budget {budget.name}` ({code_version()}) on {machine()}, device "
+        f"{device_name}: {sum(compared)} of {len(compared)} identical bit for bit to the files they replaced")
+    store.write_manifest(manifest)
+    return done
+
+
+def unserved(obtained: list[Obtained], budget: Budget) -> list[str]:
+    """What is wrong with where a chapter's models came from (empty: nothing): a model that is not
+    among ``recipes.book_recipes`` (so the store cannot hold it), or, at the stored budget, a model
+    that was not loaded from the store although ``$LGP_RETRAIN`` did not ask for training."""
+    book = set(book_recipes(budget))
+    out = [f"{o.recipe.name} is not among recipes.book_recipes({budget.name!r}); add it there so "
+           "that the store can hold it" for o in obtained if o.recipe not in book]
+    if budget.name == STORED_BUDGET and not retrain_requested():
+        out += [f"{o.recipe.name} was {'trained' if o.source == 'trained' else 'taken from the cache'}"
+                f", not loaded from the store; store it with `python -m lgp_minimal models --only "
+                f"'{o.recipe.name}'`" for o in obtained if o.source != "store"]
+    return out
+
+
+def models_table(obtained: list[Obtained]) -> str:
+    """A Markdown table of the models a chapter used: where each came from and its training time."""
+    where = {"store": "loaded from the book's store", "cache": "loaded from your cache",
+             "trained": "trained in this run"}
+    lines = ["| model | source | training time | trained on |", "|---|---|---|---|"]
+    lines += [f"| {o.recipe.name} | {where[o.source]} | {o.seconds / 60:.1f} min | {o.trained_on} |"
+              for o in obtained]
+    return "\n".join(lines)
