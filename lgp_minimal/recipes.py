@@ -20,6 +20,7 @@ loops take small configurations (``train_autoencoder``'s arguments, ``latent_tra
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 from dataclasses import dataclass, field
 
@@ -103,6 +104,12 @@ class Recipe:
     kind: str
     config: dict = field(repr=False)
     init_from: "Recipe | None" = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown recipe kind {self.kind!r}; kinds are {KINDS}")
+        # plain JSON values (tuples become lists), as the manifest stores them
+        object.__setattr__(self, "config", json.loads(store.canonical_json(self.config)))
 
     @property
     def spec(self) -> dict:

@@ -19,6 +19,7 @@ import os
 import platform
 import subprocess
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,7 +80,12 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
                             entry["trained"]["machine"])
     if recipe.kind not in NETWORK_KINDS:             # a GP fit: cached in the store's format
         folder = cache_dir() / "fits"
-        found = store.load(recipe.key, folder)
+        try:
+            found = store.load(recipe.key, folder)
+        except store.StoreError as err:             # a cache, unlike the store: fit it again
+            warnings.warn(f"the cached fit of {recipe.name} in {folder} cannot be used "
+                          f"({str(err).split(';')[0]}); fitting it again")
+            found = None
         if found is not None:
             payload, entry = found
             model, history = from_payload(recipe, payload, device, progress, use_store)
@@ -304,10 +310,12 @@ def rebuild_store(budget: Budget, names: list[str] | None = None, device=None,
             print(f"{recipe.name}: {seconds / 60:.1f} min, {verdict[same]}", flush=True)
     compared = [same for _, _, same in done if same is not None]
     manifest = store.read_manifest()
+    replaced = (f"{sum(compared)} of the {len(compared)} that replaced a stored file identical to it "
+                "bit for bit") if compared else "all new"
     manifest["notes"].append(
-        f"{time.strftime('%Y-%m-%d')}: {len(done)} model(s) retrained from scratch by `python -m "
+        f"{time.strftime('%Y-%m-%d')}: {len(done)} model(s) trained from scratch by `python -m "
         f"lgp_minimal models --budget {budget.name}` ({code_version()}) on {machine()}, device "
-        f"{device_name}: {sum(compared)} of {len(compared)} identical bit for bit to the files they replaced")
+        f"{device_name}: {replaced} ({', '.join(r.name for r, _, _ in done)})")
     store.write_manifest(manifest)
     return done
 
