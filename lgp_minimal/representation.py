@@ -71,8 +71,8 @@ def evaluate_variant(model: Autoencoder, data: RepresentationData) -> dict:
     state dimension; the regressor is fitted on the train split's latents)."""
     test_obs = data.observations("test")
     z_train, z_test = encode(model, data.observations("train")), encode(model, test_obs)
-    s_train, s_test = data.states("train"), data.states("test")
+    per_dim = svr_regression_error(z_train, data.states("train"), z_test, data.states("test"),
+                                   per_dimension=True)
     return {"reconstruction": reconstruction_error(reconstruct(model, test_obs), test_obs.numpy()),
-            "regression": svr_regression_error(z_train, s_train, z_test, s_test),
-            "regression_per_dim": svr_regression_error(z_train, s_train, z_test, s_test,
-                                                       per_dimension=True)}
+            "regression": float(np.sqrt(np.mean(per_dim ** 2))),     # the RMSE over all dimensions
+            "regression_per_dim": per_dim}
