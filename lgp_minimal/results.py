@@ -4,6 +4,10 @@ A record is one JSON file ``<results_dir>/<chapter>.json`` with the budget name,
 and rows ``{quantity, value, thesis, note}``. The book build collects them into a summary table.
 ``results_dir`` defaults to ``$LGP_RESULTS_DIR`` or ``results/`` beside the package (the
 repository root for an editable install); the book build points it into its build folder.
+
+Experiments (``experiments/*.py``, one question each, beyond what a chapter runs in its own cells)
+write the same records, with the code version, machine and duration, into ``experiments/results/``
+(kept with the repository); the chapters render them with ``experiment_markdown``.
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import time
 from pathlib import Path
 
 RESULTS_ENV_VAR = "LGP_RESULTS_DIR"
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments" / "results"
 
 
 def default_results_dir() -> Path:
@@ -21,10 +26,11 @@ def default_results_dir() -> Path:
 
 
 def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_time_s: float,
-                results_dir: Path | None = None) -> Path:
-    """Write the rows of one chapter; each row needs ``quantity`` and ``value``.
+                results_dir: Path | None = None, provenance: dict | None = None) -> Path:
+    """Write the rows of one chapter (or experiment); each row needs ``quantity`` and ``value``.
 
-    ``thesis`` (the thesis's value, or None) and ``note`` are optional.
+    ``thesis`` (the thesis's value, or None) and ``note`` are optional; ``provenance`` (e.g. the
+    command, code version and machine of an experiment) is stored as given.
     """
     clean = []
     for row in rows:
@@ -38,6 +44,7 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     path.write_text(json.dumps({"chapter": chapter, "budget": budget, "seed": seed,
                                 "wall_time_s": round(float(wall_time_s), 2),
                                 "written": time.strftime("%Y-%m-%d %H:%M:%S"),
+                                **({"provenance": provenance} if provenance else {}),
                                 "rows": clean}, indent=1))
     return path
 
@@ -55,3 +62,63 @@ def load_results(results_dir: Path) -> list[dict]:
     """All records in ``results_dir``, sorted by chapter."""
     folder = Path(results_dir)
     return [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))] if folder.is_dir() else []
+
+
+def load_record(name: str, results_dir: Path | None = None) -> dict | None:
+    """The record ``<results_dir>/<name>.json`` (default: ``EXPERIMENTS_DIR``), or None."""
+    path = Path(results_dir if results_dir is not None else EXPERIMENTS_DIR) / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
+    """An experiment's record as Markdown: where it came from, then its rows as a table; or how
+    to produce it when it has not been run."""
+    record = load_record(name, results_dir)
+    if record is None:
+        return (f"*Not run yet: `python experiments/{name}.py` writes "
+                f"`experiments/results/{name}.json` (at the budget `LGP_BUDGET` names).*")
+    source = record.get("provenance", {})
+    lines = [f"*From `experiments/results/{name}.json`: budget `{record['budget']}`, written "
+             f"{record['written']}, {record['wall_time_s'] / 60:.1f} min"
+             + (f" on {source['machine']}" if "machine" in source else "")
+             + (f", {source['code']}" if "code" in source else "") + ".*", "",
+             "| quantity | value | note |", "|---|---|---|"]
+    for row in record["rows"]:
+        value = row["value"]
+        shown = f"{value:.4g}" if isinstance(value, float) else ("" if value is None else str(value))
+        lines.append(f"| {row['quantity']} | {shown} | {row['note']} |")
+    return "\n".join(lines)
+
+
+def provenance(script: str, started: float) -> dict:
+    """What an experiment record says about its run: the command, the library's code version, the
+    machine, and the seconds since ``started`` (a ``time.perf_counter()``)."""
+    from .trained_models import code_version, machine
+
+    return {"command": f"python experiments/{Path(script).name}", "code": code_version(),
+            "machine": machine(), "seconds": round(time.perf_counter() - started, 1)}
+
+
+def run_experiment(script: str, doc: str, measure) -> Path:
+    """The command line of an experiment script: ``python experiments/NAME.py [--results-dir DIR]``.
+
+    Reads the budget from ``$LGP_BUDGET`` (default ``cpu``), calls ``measure(budget)`` for the
+    rows, and writes them as the record ``NAME`` with their provenance (default folder:
+    ``EXPERIMENTS_DIR``). ``doc``: the script's docstring, whose first line is its description.
+    """
+    import argparse
+
+    from .budget import get_budget
+
+    parser = argparse.ArgumentParser(description=doc.strip().splitlines()[0])
+    parser.add_argument("--results-dir", type=Path, default=EXPERIMENTS_DIR,
+                        help="where the record goes (default: experiments/results/)")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    budget = get_budget()
+    rows = measure(budget)
+    path = save_result(Path(script).stem, rows, budget=budget.name, seed=0,
+                       wall_time_s=time.perf_counter() - started, results_dir=args.results_dir,
+                       provenance=provenance(script, started))
+    print(f"wrote {path}")
+    return path
