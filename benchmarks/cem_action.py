@@ -6,8 +6,8 @@ one run, median of --repeats actions each:
 
 - plain batched: every step through ``GP.predict`` (the posterior mean and variance with the
   solves and checks of the general path), as one would write it first;
-- fast float64: ``GPDynamics.predict_mean`` (cached scaled inputs and alpha, one batched matmul,
-  one exp, one matmul per step);
+- fast float64: ``GPDynamics.predict_mean`` (cached scaled inputs and alpha; per output GP one
+  matmul, one exp and one matrix-vector product per step);
 - fast float32: the same in float32 (what the ``cpu`` chapters use).
 
 With ``--candidates J`` above ``gp.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row

@@ -266,8 +266,9 @@ class GP(nn.Module):
         """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E).
 
         Caches the scaled training inputs and alpha = Ky^-1 (y - mu) (in ``dtype``, default the
-        GP's) and evaluates K_*^T alpha as one batched matmul, one exp and one matmul (per block
-        of ``MEAN_BLOCK`` test points when there are more), without the checks of ``predict``.
+        GP's) and evaluates K_*^T alpha per output GP as one matmul, one exp and one matrix-vector
+        product (per block of ``MEAN_BLOCK`` test points when there are more), without the checks
+        of ``predict``.
         Without gradients only; with them it falls back to ``predict``.
         """
         if self._needs_graph() or test_x.requires_grad:
@@ -285,13 +286,17 @@ class GP(nn.Module):
             x = test_x.to(dtype)
             query = log_rbf_features(x, self.lengthscale.to(dtype))              # (E, M, D + 2)
             E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
-            mean = query.new_empty(E, M, 1)
-            buffer = query.new_empty(E, min(M, MEAN_BLOCK), N)                  # K_* of one block
+            mean = query.new_empty(E, M)
+            buffer = query.new_empty(min(M, MEAN_BLOCK), N)                     # K_* of one GP, one block
             for i in range(0, M, MEAN_BLOCK):
-                K = buffer[:, :min(MEAN_BLOCK, M - i)]
-                torch.bmm(query[:, i:i + MEAN_BLOCK], train_features, out=K).exp_()
-                torch.bmm(K, alpha, out=mean[:, i:i + MEAN_BLOCK])
-            return (self.prior_mean(x) + mean.squeeze(-1).mT).to(self.train_x.dtype)
+                K = buffer[:min(MEAN_BLOCK, M - i)]
+                for e in range(E):     # one GP at a time: a matmul, an exp and a matrix-vector
+                    # product into one reused buffer; on 2 cores at M = N = 1000, E = 3 in float32
+                    # this took 0.85-1.1 ms against 1.65-1.7 ms for the E GPs batched with bmm
+                    # (measured side by side), mostly from the matrix-vector product
+                    torch.mm(query[e, i:i + MEAN_BLOCK], train_features[e], out=K).exp_()
+                    torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + MEAN_BLOCK])
+            return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
 
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
                          noise: bool = False) -> torch.Tensor:
