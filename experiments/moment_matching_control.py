@@ -42,8 +42,7 @@ def measure(budget) -> list[dict]:
     small = copy.deepcopy(physical)
     small.set_data(S[keep], A[keep], S2[keep])
     sizes = mpc_settings(budget, iterations=budget.mm_iterations, candidates=budget.mm_candidates,
-                         elites=max(1, budget.mm_candidates // 10))
-    sizes.pop("dtype")
+                         elites=max(1, budget.mm_candidates // 10), dtype=None)   # float64, as moment matching
     label = f"J={sizes['candidates']}, I={sizes['iterations']}, K={sizes['elites']}, N={len(keep)}"
     rows = []
     for propagation in ("moment_matching", "mean"):

@@ -67,14 +67,22 @@ class LatentAgent:
     reward: torch.nn.Module       # the reward MLP on latent states and actions (Section 5.8)
     reward_history: dict          # its train/val losses and best epoch
     z: np.ndarray                 # (N, latent) encodings of the training observations
-    actions: np.ndarray           # (N, A)
-    rewards: np.ndarray           # (N,)
     train: Rollouts               # the joint model's training sequences (z and the rewards are theirs)
     test: Rollouts                # its test sequences
 
     @property
     def model(self):
         return self.obtained.model
+
+    @property
+    def actions(self) -> np.ndarray:
+        """(N, A) the training actions, aligned with ``z``."""
+        return self.train.actions.reshape(-1, self.train.actions.shape[-1])
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """(N,) the training rewards, aligned with ``z``."""
+        return self.train.rewards.reshape(-1)
 
     @property
     def reward_val(self) -> float:
@@ -93,15 +101,12 @@ class LatentAgent:
         return rmse / flat(self.test.states).std(0)
 
 
-def latent_agent(env_id: str, budget: Budget, seed: int, device=None, reward_seed: int = 0,
-                 standardize: bool = False) -> LatentAgent:
-    """The joint model of ``joint_recipe(env_id, budget, seed)`` and a reward MLP fitted (seed
-    ``reward_seed``) on the encodings of its training sequences; ``standardize``: see
-    ``control.train_reward_model``."""
+def latent_agent(env_id: str, budget: Budget, seed: int, device=None, reward_seed: int = 0) -> LatentAgent:
+    """The joint model of ``joint_recipe(env_id, budget, seed)`` and the thesis's reward MLP
+    fitted (seed ``reward_seed``) on the encodings of its training sequences."""
     got = get_model(joint_recipe(env_id, budget, seed), device=device, progress=False)
     train, _, test = joint_data(env_id, budget, progress=False)
     z = got.model.encode_rollouts(train).numpy()
     actions = train.actions.reshape(-1, train.actions.shape[-1])
-    rewards = train.rewards.reshape(-1)
-    reward, history = train_reward_model(z, actions, rewards, seed=reward_seed, standardize=standardize)
-    return LatentAgent(got, reward, history, z, actions, rewards, train, test)
+    reward, history = train_reward_model(z, actions, train.rewards.reshape(-1), seed=reward_seed)
+    return LatentAgent(got, reward, history, z, train, test)
