@@ -1,7 +1,7 @@
 """lgp_minimal: the reference library of the lgp textbook companion.
 
 Gaussian processes (kernels, gp, linalg), budgets, exercises and the book build. Modules map to
-thesis sections (Bosch, 2019); see the README's chapter map. Importing has no side effects.
+thesis sections (Bosch, 2019); see docs/chapters.md for the chapter map. Importing has no side effects.
 """
 from .budget import Budget, get_budget, get_device
 from .gp import GP, IdentityMean
