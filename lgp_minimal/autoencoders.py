@@ -26,10 +26,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from tqdm.auto import tqdm
 
 from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, tensor_fingerprint
 from .nets import Decoder, Encoder, check_observations
+from .progress import tqdm
 
 
 def reparametrize(mean: torch.Tensor, logvar: torch.Tensor, generator=None) -> torch.Tensor:

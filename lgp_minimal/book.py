@@ -29,9 +29,13 @@ import nbformat
 from tqdm import tqdm
 
 from .budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
+from .progress import PROGRESS_ENV_VAR
 from .results import RESULTS_ENV_VAR, load_results
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
+# 2-core laptop CPU), shown in the introduction's reading order until the reader builds the book
+REFERENCE_TIMES = REPO_ROOT / "docs" / "chapter_times_cpu.json"
 
 
 @dataclass
@@ -49,6 +53,47 @@ def chapter_title(nb: nbformat.NotebookNode, fallback: str) -> str:
                 if line.startswith("#"):
                     return line.lstrip("#").strip()
     return fallback
+
+
+def read_first(nb: nbformat.NotebookNode) -> str:
+    """The chapter's own ``**Read first**:`` line (what to read before it), or ""."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for paragraph in cell.source.split("\n\n"):
+                if paragraph.startswith("**Read first**"):
+                    return " ".join(paragraph.split(":", 1)[1].split())
+    return ""
+
+
+def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
+    """Each chapter's build time: from this machine's latest build (``build/chapter_times.json``)
+    if there is one, else from the reference build; and which of the two it is."""
+    local = Path(build_dir or REPO_ROOT / "build") / "chapter_times.json"
+    for path, origin in ((local, "your latest build of the book"),
+                         (REFERENCE_TIMES, "the reference build: `make book` at the cpu budget on a 2-core laptop CPU")):
+        if path.exists():
+            times = json.loads(path.read_text())
+            if times:
+                return times, origin
+    return {}, ""
+
+
+def chapter_guide(book_dir: Path | None = None, build_dir: Path | None = None) -> str:
+    """The reading order as a Markdown table: every chapter of ``book_dir`` in order, its title, what
+    to read first (from the chapter itself) and its build time (``load_chapter_times``), with a
+    line saying where the times come from."""
+    times, origin = load_chapter_times(build_dir)
+    rows = ["| chapter | read first | build time |", "|---|---|---|"]
+    for path in select_chapters(Path(book_dir or REPO_ROOT / "book"), None):
+        nb = nbformat.read(path, as_version=4)
+        t = times.get(path.stem)
+        when = f"{t['seconds'] / 60:.1f} min ({t['budget']}, {t['device']})" if t else "not built yet"
+        rows.append(f"| `{path.stem}`: {chapter_title(nb, path.stem)} | {read_first(nb) or '-'} | {when} |")
+    total = sum(t["seconds"] for t in times.values())
+    note = (f"Build times from {origin} ({total / 60:.0f} min in all), with the book's stored "
+            "models; a chapter that trains its models (`LGP_RETRAIN=1`) takes longer."
+            if times else "Build the book once (`make book`) to see each chapter's time on your machine.")
+    return "\n".join(rows) + "\n\n" + note
 
 
 def select_chapters(book_dir: Path, only: list[str] | None) -> list[Path]:
@@ -87,6 +132,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[BUDGET_ENV_VAR] = budget_name
     env[DEVICE_ENV_VAR] = device
     env[RESULTS_ENV_VAR] = str(results_dir)
+    env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}},
@@ -111,9 +157,28 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
                 first = cell.source.strip().splitlines()[0][:70]
                 error = f"cell {i} ({first!r}): {bad[0].get('ename')}: {bad[0].get('evalue', '').strip()[:200]}"
                 break
+    clean_progress_text(nb)
     out_dir.mkdir(parents=True, exist_ok=True)
     nbformat.write(nb, out_dir / path.name)
     return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error)
+
+
+def clean_progress_text(nb: nbformat.NotebookNode) -> None:
+    """Keep what a terminal would show: consecutive stream outputs merged, and of each line of a
+    progress bar only its last state (the text after its last carriage return); lines left blank
+    by bars that erase themselves are dropped."""
+    from nbconvert.preprocessors import CoalesceStreamsPreprocessor
+    merge = CoalesceStreamsPreprocessor()
+    for i, cell in enumerate(nb.cells):
+        if cell.cell_type != "code":
+            continue
+        merge.preprocess_cell(cell, {}, i)
+        for out in cell.outputs:
+            if out.output_type == "stream":
+                lines = [line.rsplit("\r", 1)[-1] for line in out.text.split("\n")]
+                kept = [line for line in lines[:-1] if line.strip()] + [lines[-1].strip() and lines[-1]]
+                out.text = "\n".join(kept)
+        cell.outputs = [o for o in cell.outputs if o.output_type != "stream" or o.text.strip()]
 
 
 def write_html(nb: nbformat.NotebookNode, target: Path) -> None:

@@ -23,11 +23,11 @@ import time
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
 from .data import stack_frames
 from .nets import RewardMLP
 from .planning import cem, sigma_point_expectation
+from .progress import tqdm
 from .propagation import mean_propagation, moment_matching_propagation
 
 

@@ -29,10 +29,10 @@ from pathlib import Path
 
 import gymnasium
 import numpy as np
-from tqdm.auto import tqdm
 
 from . import envs
 from .files import atomic_write
+from .progress import tqdm
 
 DATA_VERSION = 1                 # bump when the generation changes, to invalidate caches
 CACHE_ENV_VAR = "LGP_CACHE"

@@ -26,13 +26,13 @@ from typing import Callable
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
 from .kernels import log_rbf_features, rbf
 from .linalg import sample_mvn
 from .mll import ExactMLL, mll_forward
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
+from .progress import tqdm
 
 # Test points per block of K_* in ``GP.predict_mean``. Up to this many there is one block, with the
 # same numbers as the unblocked product (every `cpu` chapter plans with J = 1000 candidates). More

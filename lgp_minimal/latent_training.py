@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
 from .data import Rollouts, collect_rollouts, rollouts_fingerprint
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
+from .progress import tqdm
 from .representation import LATENT_DIMS
 
 ACTION_REPEAT = {"lgp/Pendulum-v0": 1, "lgp/CartPole-v0": 3}      # Section 5.7.2

@@ -1,10 +1,12 @@
 """The book build: `python -m lgp_minimal book` on the real GP chapter and on a failing notebook."""
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import nbformat
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,7 +34,30 @@ def test_book_builds_the_gp_chapter(tmp_path):
     assert "| 03_3_gaussian_processes | " in times_table and "| ci | cpu | ok |" in times_table
     assert "| total |" in times_table
     executed = nbformat.read(tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb", 4)
-    assert not [o for c in executed.cells for o in c.get("outputs", []) if o.output_type == "error"]
+    outputs = [o for c in executed.cells for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    # progress bars (the GP fits) are text lines, not widgets frozen where they started
+    frozen = [o for o in outputs if "application/vnd.jupyter.widget-view+json" in o.get("data", {})
+              and ("FloatProgress" in o["data"].get("text/plain", "") or "%|" in o["data"].get("text/plain", ""))]
+    assert not frozen
+    assert not [o for o in outputs if o.output_type == "stream" and "\r" in o.text]
+
+
+def test_progress_text_keeps_each_bars_last_state():
+    from lgp_minimal.book import clean_progress_text
+    stream = nbformat.v4.new_output
+    cell = nbformat.v4.new_code_cell("")
+    cell.outputs = [stream("stream", name="stderr", text="\rfit:   0%| 0/5"),
+                    stream("stream", name="stderr", text="\rfit: 100%| 5/5"),
+                    stream("stream", name="stderr", text="\n"),
+                    stream("stream", name="stdout", text="done\n"),
+                    stream("stream", name="stderr", text="\rgone:  50%| 1/2"),
+                    stream("stream", name="stderr", text="\r          \r")]
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [cell]
+    clean_progress_text(nb)
+    assert [(o.name, o.text) for o in nb.cells[0].outputs] == [("stderr", "fit: 100%| 5/5\n"),
+                                                                ("stdout", "done\n")]
 
 
 def test_book_reports_the_failing_chapter_and_cell(tmp_path):
@@ -57,3 +82,42 @@ def test_unknown_chapter_and_budget_are_clear_errors():
 def test_exercises_check_command():
     proc = run_cli("exercises", "--check")
     assert proc.returncode == 0, proc.stdout
+
+
+CHAPTERS = sorted((ROOT / "book").glob("*.ipynb"))
+REFERENCE_PAGES = {"02_notation"}           # a page of the book that is not a lesson
+
+
+def _bullets(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith(("- ", "* "))]
+
+
+@pytest.mark.parametrize("path", [p for p in CHAPTERS if p.stem not in REFERENCE_PAGES], ids=lambda p: p.stem)
+def test_every_chapter_has_the_shape_of_a_lesson(path):
+    """Title with the thesis's section; what you will learn (3-5 points) and what to read first;
+    at the end takeaways (3-5), exercises and further reading; no words of the project's process."""
+    from lgp_minimal.book import read_first
+    nb = nbformat.read(path, 4)
+    markdown = [c.source for c in nb.cells if c.cell_type == "markdown"]
+    first = markdown[0]
+    assert re.match(r"# .+\(thesis (Sections?|Chapters?) ", first.splitlines()[0]), first.splitlines()[0]
+    assert "**What you will learn**" in first and "**Read first**" in first
+    learn = first.split("**What you will learn**")[1].split("**Read first**")[0]
+    assert 3 <= len(_bullets(learn)) <= 5, learn
+    assert read_first(nb)
+    text = "\n\n".join(markdown)
+    assert "## Takeaways" in text
+    tail = text[text.rindex("## Takeaways"):]
+    takeaways = tail.split("**Exercises**")[0]
+    assert 3 <= len(_bullets(takeaways)) <= 5, takeaways
+    assert "**Exercises**" in tail and "**Further reading**:" in tail
+    for word in ("issue", "the design asks", "todo"):
+        assert not re.search(rf"\b{word}\b", text.lower()), f"{path.stem}: {word!r} in the prose"
+
+
+def test_the_introduction_lists_every_chapter_with_what_to_read_first():
+    from lgp_minimal.book import chapter_guide
+    guide = chapter_guide()
+    for path in CHAPTERS:
+        assert f"`{path.stem}`" in guide
+    assert guide.count("\n| `") == len(CHAPTERS)
