@@ -5,8 +5,8 @@ notebook of book/ with ``LGP_BUDGET`` (and ``LGP_DEVICE``, where the networks tr
 progress per cell, prints per-chapter wall times, and writes
 
     build/notebooks/<chapter>.ipynb   executed copies
-    build/html/<chapter>.html         one page per chapter
-    build/html/index.html             the chapter list and the results summary
+    build/html/index.html             the book as a website that reads offline (``site.py``: table
+                                      of contents, previous / next, search, the results page)
     build/results/<chapter>.json      the numbers each chapter recorded (lgp_minimal.results)
     build/chapter_times.json          each chapter's build: wall time, budget, device, status, date
                                       (a build with --only updates its chapters and keeps the rest)
@@ -18,9 +18,9 @@ and the command exits non-zero.
 """
 from __future__ import annotations
 
-import html
 import json
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,7 +70,7 @@ def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
     if there is one, else from the reference build; and which of the two it is."""
     local = Path(build_dir or REPO_ROOT / "build") / "chapter_times.json"
     for path, origin in ((local, "your latest build of the book"),
-                         (REFERENCE_TIMES, "the reference build: `make book` at the cpu budget on a 2-core laptop CPU")):
+                         (REFERENCE_TIMES, "the reference build: `make book` at the cpu budget on a 2-core laptop CPU, from an empty data cache")):
         if path.exists():
             times = json.loads(path.read_text())
             if times:
@@ -133,6 +133,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[DEVICE_ENV_VAR] = device
     env[RESULTS_ENV_VAR] = str(results_dir)
     env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
+    env["IPYTHONDIR"] = str(_sharp_figures_profile(out_dir.parent / "ipython"))
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}},
@@ -163,6 +164,15 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error)
 
 
+def _sharp_figures_profile(folder: Path) -> Path:
+    """An IPython folder whose kernels draw inline figures at twice the resolution (sharp on high-DPI
+    screens, shown at their usual size)."""
+    config = folder / "profile_default" / "ipython_kernel_config.py"
+    config.parent.mkdir(parents=True, exist_ok=True)
+    config.write_text('c.InlineBackend.figure_formats = {"retina"}\n')
+    return folder
+
+
 def clean_progress_text(nb: nbformat.NotebookNode) -> None:
     """Keep what a terminal would show: consecutive stream outputs merged, and of each line of a
     progress bar only its last state (the text after its last carriage return); lines left blank
@@ -179,49 +189,6 @@ def clean_progress_text(nb: nbformat.NotebookNode) -> None:
                 kept = [line for line in lines[:-1] if line.strip()] + [lines[-1].strip() and lines[-1]]
                 out.text = "\n".join(kept)
         cell.outputs = [o for o in cell.outputs if o.output_type != "stream" or o.text.strip()]
-
-
-def write_html(nb: nbformat.NotebookNode, target: Path) -> None:
-    from nbconvert import HTMLExporter
-    body, _ = HTMLExporter(template_name="lab").from_notebook_node(nb)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(body)
-
-
-def _fmt(v):
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return html.escape(str(v))
-
-
-def write_index(runs: list[ChapterRun], results: list[dict], budget_name: str, target: Path) -> None:
-    """index.html: chapters with wall times and status, then the results beside the thesis."""
-    rows = "".join(
-        f"<tr><td><a href='{r.name}.html'>{html.escape(r.title)}</a></td><td>{r.name}</td>"
-        f"<td>{r.seconds:.0f} s</td><td>{'ok' if r.error is None else 'FAILED: ' + html.escape(r.error)}"
-        f"</td></tr>" for r in runs)
-    res_rows = "".join(
-        f"<tr><td>{html.escape(rec['chapter'])}</td><td>{html.escape(row['quantity'])}</td>"
-        f"<td>{_fmt(row['value'])}</td><td>{_fmt(row['thesis'])}</td><td>{html.escape(rec['budget'])}</td>"
-        f"<td>{rec['seed']}</td><td>{rec['wall_time_s']:.0f} s</td><td>{html.escape(row['note'])}</td></tr>"
-        for rec in results for row in rec["rows"])
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(f"""<!doctype html><html><head><meta charset="utf-8">
-<title>lgp: the book ({budget_name} budget)</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}
-table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}</style>
-</head><body>
-<h1>Learning GP dynamics models from visual observations: the companion</h1>
-<p>Executed at the <b>{budget_name}</b> budget on {time.strftime('%Y-%m-%d %H:%M')}.</p>
-<h2>Chapters</h2><table><tr><th>chapter</th><th>notebook</th><th>wall time</th><th>status</th></tr>
-{rows}</table>
-<h2>Results beside the thesis</h2>
-<table><tr><th>chapter</th><th>quantity</th><th>ours</th><th>thesis</th><th>budget</th><th>seed</th>
-<th>chapter time</th><th>note</th></tr>{res_rows}</table>
-</body></html>
-""")
 
 
 def _md(v) -> str:
@@ -275,16 +242,33 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
     for path in tqdm(chapters, desc="book", unit="chapter"):
         nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout,
                                   device)
-        write_html(nb, build_dir / "html" / f"{path.stem}.html")
         runs.append(run)
         status = "ok" if run.error is None else f"FAILED in {run.error}"
         tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
-    write_index(runs, load_results(results_dir), budget.name, build_dir / "html" / "index.html")
     times = update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
     write_summary(load_results(results_dir), results_dir / "SUMMARY.md", times)
     print(f"Chapter times: {results_dir / 'SUMMARY.md'} (this build: {sum(r.seconds for r in runs) / 60:.1f} min)")
-    print(f"Pages: {build_dir / 'html' / 'index.html'}")
+    site_error = publish_site(build_dir, budget.name, device)
     failed = [r for r in runs if r.error is not None]
     for r in failed:
         print(f"FAILED: chapter {r.name}, {r.error}")
-    return 1 if failed else 0
+    if site_error:
+        print(f"FAILED: the book site: {site_error}")
+    return 1 if failed or site_error else 0
+
+
+def publish_site(build_dir: Path, budget_name: str, device: str) -> str | None:
+    """Render every executed chapter of ``build_dir`` (this build's and earlier ones') as the book
+    site in ``build_dir/html``; returns None, or what went wrong."""
+    from .site import build_site
+
+    try:
+        index = build_site(build_dir, budget_name, device)
+    except RuntimeError as exc:
+        return str(exc)
+    html_dir = Path(build_dir) / "html"
+    if html_dir.exists():
+        shutil.rmtree(html_dir)
+    shutil.copytree(index.parent, html_dir)
+    print(f"Pages: {html_dir / 'index.html'} (they read offline)")
+    return None
