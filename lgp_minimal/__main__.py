@@ -1,6 +1,7 @@
-"""Command line: ``python -m lgp_minimal book | models | exercises``.
+"""Command line: ``python -m lgp_minimal book | site-check | models | exercises``.
 
     python -m lgp_minimal book [--budget ci|cpu|full] [--device cpu|cuda] [--only CHAPTER ...]
+    python -m lgp_minimal site-check [--build-dir build]
     python -m lgp_minimal models [--budget cpu] [--only NAME ...] [--check] [--device cuda]
     python -m lgp_minimal exercises [--check]
 """
@@ -29,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     book.add_argument("--book-dir", type=Path, default=None, help="default: book/")
     book.add_argument("--build-dir", type=Path, default=None, help="default: build/")
     book.add_argument("--timeout", type=int, default=3600, help="seconds per cell")
+    check = sub.add_parser("site-check", help="open the built pages in headless Chromium, offline, and "
+                           "report what a reader would find wrong; screenshots go to build/screenshots")
+    check.add_argument("--build-dir", type=Path, default=REPO_ROOT / "build")
     models = sub.add_parser("models", help="retrain the book's stored models from scratch (or --check them)")
     models.add_argument("--budget", choices=list(BUDGETS), default="cpu",
                         help="whose models (default: cpu, the budget the store serves)")
@@ -53,6 +57,16 @@ def main(argv: list[str] | None = None) -> int:
                           args.device)
     if args.command == "models":
         return models_command(args, parser)
+    if args.command == "site-check":
+        from .site import check_site
+
+        html_dir = args.build_dir / "html"
+        if not (html_dir / "index.html").exists():
+            parser.error(f"no built site in {html_dir}; run `make book` first")
+        problems = check_site(html_dir, args.build_dir / "screenshots")
+        print("\n".join(problems) if problems else
+              f"every page of {html_dir} reads offline; screenshots in {args.build_dir / 'screenshots'}")
+        return 1 if problems else 0
     changed = generate_exercises(args.solutions_dir, args.exercises_dir, check=args.check)
     if args.check:
         if changed:

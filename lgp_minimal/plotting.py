@@ -26,3 +26,53 @@ def plot_gp_1d(ax, x, mean, var, samples=None, data=None, title: str | None = No
         ax.set_title(title, fontsize=10)
     ax.set_xlabel("x")
     return ax
+
+
+def slider_figure(draw, sliders: dict, columns: int = 3):
+    """Sliders above one figure that follows them.
+
+    ``draw(**values)`` returns a matplotlib figure for the sliders' current values (``sliders``:
+    name -> ipywidgets slider). The figure is displayed as an ordinary output, so a page built
+    without a live kernel shows it at the sliders' start values, and in a live notebook it is
+    redrawn in place whenever a slider moves. Returns the figure's display handle.
+    """
+    import ipywidgets as widgets
+    import matplotlib.pyplot as plt
+    from IPython.display import display
+
+    if not sliders:
+        raise ValueError("slider_figure needs at least one slider")
+
+    def render():
+        fig = draw(**{name: s.value for name, s in sliders.items()})
+        if fig is None or not hasattr(fig, "savefig"):
+            raise TypeError(f"draw must return a matplotlib figure, got {type(fig).__name__}")
+        plt.close(fig)                               # shown through the display handle only
+        return fig
+
+    row = list(sliders.values())
+    display(widgets.VBox([widgets.HBox(row[i:i + columns]) for i in range(0, len(row), columns)]))
+    handle = display(render(), display_id=True)
+    for s in row:
+        s.observe(lambda change: handle.update(render()), names="value")
+    return handle
+
+
+# the icons of matplotlib's animation buttons as characters, instead of a font from a CDN
+_ANIMATION_ICONS = {"fa fa-minus": "\u2212", "fa fa-plus": "+", "fa fa-fast-backward": "\u23ee",
+                    "fa fa-step-backward": "\u23f4\u2759", "fa fa-play fa-flip-horizontal": "\u25c0",
+                    "fa fa-pause": "\u23f8", "fa fa-play": "\u25b6", "fa fa-step-forward": "\u2759\u23f5",
+                    "fa fa-fast-forward": "\u23ed"}
+
+
+def animation_html(anim) -> str:
+    """A matplotlib animation as self-contained HTML (``anim.to_jshtml()``) that needs nothing from
+    the internet: its buttons show characters instead of the icon font it would load from a CDN."""
+    import re
+
+    page = re.sub(r'<link rel="stylesheet"\s+href="https?://[^"]*font-awesome[^"]*">', "", anim.to_jshtml())
+    for icon, text in _ANIMATION_ICONS.items():
+        page = page.replace(f'<i class="{icon}"></i>', f'<span style="font-size: 1.1em">{text}</span>')
+    if "https://" in page or '<i class="fa' in page:
+        raise RuntimeError("matplotlib's animation HTML changed; update plotting.animation_html")
+    return page

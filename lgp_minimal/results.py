@@ -37,7 +37,8 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
         if "quantity" not in row or "value" not in row:
             raise ValueError(f"each row needs 'quantity' and 'value', got {row}")
         clean.append({"quantity": str(row["quantity"]), "value": _plain(row["value"]),
-                      "thesis": _plain(row.get("thesis")), "note": str(row.get("note", ""))})
+                      "thesis": _plain(row.get("thesis")), "note": str(row.get("note", "")),
+                      **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {})})
     folder = Path(results_dir) if results_dir is not None else default_results_dir()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{chapter}.json"
@@ -56,6 +57,29 @@ def _plain(v):
         return float(v)
     except (TypeError, ValueError):
         return str(v)
+
+
+DEFAULT_TOLERANCE = 0.10       # relative to the thesis's value
+
+
+def verdict(row: dict, budget: str) -> str:
+    """Whether a recorded row reproduces the thesis's value: "reproduced (within 10 %)", "not
+    reproduced (+23 %)", "no thesis value", or, at the ``ci`` budget (a smoke test), "ci: not
+    compared". A row may carry its own relative ``tolerance``; text values must match exactly."""
+    value, thesis = row.get("value"), row.get("thesis")
+    if thesis is None:
+        return "no thesis value"
+    if budget == "ci":
+        return "ci: not compared"
+    if isinstance(value, str) or isinstance(thesis, str):
+        return "reproduced" if str(value) == str(thesis) else "not reproduced"
+    if value is None or thesis == 0:
+        return "not compared"
+    tolerance = float(row.get("tolerance") or DEFAULT_TOLERANCE)
+    off = (value - thesis) / abs(thesis)
+    if abs(off) <= tolerance:
+        return f"reproduced (within {tolerance:.0%})"
+    return f"not reproduced ({off:+.0%})"
 
 
 def load_results(results_dir: Path) -> list[dict]:

@@ -1,6 +1,7 @@
 """The book build: `python -m lgp_minimal book` on the real GP chapter and on a failing notebook."""
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,14 +17,27 @@ def run_cli(*args):
                           text=True, cwd=ROOT, timeout=900)
 
 
-def test_book_builds_the_gp_chapter(tmp_path):
-    proc = run_cli("book", "--budget", "ci", "--only", "03_3", "--build-dir", str(tmp_path))
+@pytest.fixture(scope="module")
+def gp_build(tmp_path_factory):
+    """The book command on the real GP chapter at the ci budget (built once for the tests below)."""
+    out = tmp_path_factory.mktemp("build")
+    proc = run_cli("book", "--budget", "ci", "--only", "03_3", "--build-dir", str(out))
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out, proc
+
+
+def test_book_builds_the_gp_chapter(gp_build):
+    tmp_path, proc = gp_build
     assert "03_3_gaussian_processes" in proc.stdout and " s  ok" in proc.stdout
     index = (tmp_path / "html" / "index.html").read_text()
-    assert "03_3_gaussian_processes.html" in index and "0.5043" in index   # thesis value beside ours
+    assert "03_3_gaussian_processes.html" in index and "results.html" in index
+    results_page = (tmp_path / "html" / "results.html").read_text()
+    assert "0.5043" in results_page and "ci: not compared" in results_page   # the thesis value, and no verdict at ci
     page = (tmp_path / "html" / "03_3_gaussian_processes.html").read_text()
-    assert page.count("image/png") >= 6                                     # the figures
+    images = re.findall(r'<img[^>]+src="(_images/[^"]+)"', page)
+    assert len(images) >= 6 and all((tmp_path / "html" / i).exists() for i in images)   # the figures
+    assert "smoke test" in page and "<title>Gaussian processes" in page      # the budget banner, a real title
+    assert "03_3_gaussian_processes.ipynb" in page                            # the notebook to download
     record = json.loads((tmp_path / "results" / "03_3_gaussian_processes.json").read_text())
     assert record["budget"] == "ci" and record["rows"]
     summary = (tmp_path / "results" / "SUMMARY.md").read_text()
@@ -41,6 +55,26 @@ def test_book_builds_the_gp_chapter(tmp_path):
               and ("FloatProgress" in o["data"].get("text/plain", "") or "%|" in o["data"].get("text/plain", ""))]
     assert not frozen
     assert not [o for o in outputs if o.output_type == "stream" and "\r" in o.text]
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium (.ci/run installs it)")
+def test_the_built_pages_read_offline(gp_build):
+    """In headless Chromium with no name resolution: nothing from the internet, math typeset, the
+    table of contents and previous / next links on every page; screenshots in the build folder."""
+    from lgp_minimal.site import check_site
+    tmp_path, _ = gp_build
+    assert check_site(tmp_path / "html", tmp_path / "screenshots") == []
+    assert (tmp_path / "screenshots" / "03_3_gaussian_processes.png").stat().st_size > 10_000
+
+
+def test_verdicts_beside_the_thesis():
+    from lgp_minimal.results import verdict
+    assert verdict({"value": 22.9, "thesis": 22.43}, "cpu") == "reproduced (within 10%)"
+    assert verdict({"value": 25.0, "thesis": 22.43}, "cpu") == "not reproduced (+11%)"
+    assert verdict({"value": 25.0, "thesis": 22.43, "tolerance": 0.2}, "cpu") == "reproduced (within 20%)"
+    assert verdict({"value": "holds", "thesis": "holds"}, "cpu") == "reproduced"
+    assert verdict({"value": 3.0, "thesis": None}, "cpu") == "no thesis value"
+    assert verdict({"value": 1431.0, "thesis": 22.43}, "ci") == "ci: not compared"
 
 
 def test_progress_text_keeps_each_bars_last_state():

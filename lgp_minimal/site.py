@@ -1,0 +1,257 @@
+"""The book as a website that works offline: the executed chapters rendered by Jupyter Book.
+
+``python -m lgp_minimal book`` executes the chapters (``book.py``) and then calls
+:func:`build_site`, which writes the sources of a Jupyter Book (1.x: Sphinx with
+``sphinx-book-theme`` and ``myst-nb``) into ``build/site-src`` and renders them, without
+executing anything again, into ``build/site/html``:
+
+- every executed notebook of ``build/notebooks`` as a chapter, grouped like the thesis, with a
+  sidebar table of contents, previous / next links, search, the chapter's title as page title and a
+  button to download the notebook; the plumbing cells (imports and the recording of results) are
+  folded;
+- a front page and a *Results* page: every recorded number beside the thesis's, with a verdict
+  (:func:`results.verdict`) and the chapters' build status, failed ones included;
+- a banner on every page naming the budget and the device that built it (and that ``ci`` numbers
+  are smoke-test values);
+- MathJax served from the built folder (the copy that ships with the ``nbclassic`` package) and no
+  widget scripts from a CDN: nothing is fetched from the internet, so the site reads the same
+  offline. A slider demo shows its figure at the sliders' start values; the sliders themselves work
+  in a live notebook.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+
+from .book import chapter_title
+from .results import load_results, verdict
+
+PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
+         ("Chapter 4: the method", ("04",)), ("Chapter 5: experiments", ("05",)),
+         ("Chapter 6: conclusion", ("06",)))
+# MathJax goes to the site's root through html_extra_path (Jupyter Book would link every script put
+# in _static into every page); Sphinx reads a relative mathjax_path from _static
+MATHJAX = "../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
+
+
+def mathjax_dir() -> Path:
+    """MathJax 2.7 as the ``nbclassic`` package ships it (installed by requirements.txt)."""
+    try:
+        import nbclassic
+    except ImportError as exc:
+        raise RuntimeError("the offline book site serves MathJax from the nbclassic package; "
+                           "install requirements.txt (pip install -r requirements.txt)") from exc
+    folder = Path(nbclassic.__file__).parent / "static" / "components" / "MathJax"
+    if not (folder / "MathJax.js").is_file():
+        raise RuntimeError(f"no MathJax.js in {folder}; reinstall nbclassic")
+    return folder
+
+
+def banner(budget_name: str, device: str) -> str:
+    """The line at the top of every page: which budget and device built the numbers."""
+    text = f"Built at the <b>{budget_name}</b> budget, networks trained on <b>{device}</b>."
+    if budget_name == "ci":
+        text += (" The <b>ci</b> budget is a smoke test: its numbers only show that the code runs, "
+                 "they are not results. Build with <code>make book</code> (the cpu budget) for those.")
+    return text
+
+
+def _figure_alt(source: str, title: str, number: int) -> str:
+    """Alt text of a cell's figure: its title as the cell writes it (``suptitle`` or ``set_title``,
+    with the run's values left out), else which figure of which chapter it is."""
+    import re
+
+    found = (re.search(r'suptitle\(f?"([^"]{8,})"', source)
+             or re.search(r'set_title\(f?"([^"]{8,})"', source))
+    if found:
+        text = re.sub(r"\{[^}]*\}", "...", found.group(1))
+        return f"Figure: {text}"
+    return f"Figure {number} of the chapter {title}"
+
+
+def _prepare(nb: nbformat.NotebookNode, title: str) -> nbformat.NotebookNode:
+    """Fold the input of the cells that are plumbing (the first code cell: imports, seeds, budget;
+    the cells that record results for the summary), and give every figure an alt text."""
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    figures = 0
+    for i, cell in enumerate(code):
+        if i == 0 or "save_result(" in cell.source:
+            tags = cell.metadata.setdefault("tags", [])
+            if "hide-input" not in tags:
+                tags.append("hide-input")
+        if any("image/png" in o.get("data", {}) for o in cell.get("outputs", [])):
+            figures += 1
+            cell.metadata.setdefault("mystnb", {}).setdefault("image", {})["alt"] = \
+                _figure_alt(cell.source, title, figures)
+    return nb
+
+
+def results_markdown(results: list[dict], chapter_times: dict) -> str:
+    """The Results page: the chapters' build status, then every recorded row with its verdict."""
+    lines = ["# Results beside the thesis", "",
+             "Every number the chapters recorded in this build, beside the thesis's value where the "
+             "thesis states one. **Verdict**: *reproduced* when within the tolerance given (relative "
+             "to the thesis's value; 10 % unless the row says otherwise), *not reproduced* with the "
+             "difference otherwise, *no thesis value* when the thesis reports none; numbers of the "
+             "`ci` budget are not compared.", "", "## The chapters of this build", "",
+             "| chapter | status | build time (min) | budget | device | built |", "|---|---|---|---|---|---|"]
+    for name, t in sorted(chapter_times.items()):
+        lines.append(f"| [{name}]({name}.ipynb) | {_cell(t['status'])} | {t['seconds'] / 60:.1f} | "
+                     f"{t['budget']} | {t['device']} | {t['built']} |")
+    lines += ["", "## The numbers", "",
+              "| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
+    for record in results:
+        for row in record["rows"]:
+            lines.append(f"| {record['chapter']} | {_cell(row['quantity'])} | {_cell(row['value'])} | "
+                         f"{_cell(row['thesis'])} | {verdict(row, record['budget'])} | {record['budget']} | "
+                         f"{_cell(row['note'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    text = f"{v:.4g}" if isinstance(v, float) else str(v)
+    return text.replace("|", "/").replace("\n", " ")
+
+
+def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
+    """The Jupyter Book sources of the built book in ``build_dir/site-src``; returns that folder."""
+    build_dir = Path(build_dir)
+    notebooks = sorted((build_dir / "notebooks").glob("*.ipynb"))
+    if not notebooks:
+        raise RuntimeError(f"no executed chapters in {build_dir / 'notebooks'}; run the book build first")
+    src = build_dir / "site-src"
+    if src.exists():
+        shutil.rmtree(src)
+    (src / "_static").mkdir(parents=True)
+    shutil.copytree(mathjax_dir(), src / "_extra" / "mathjax")
+    titles = {}
+    for path in notebooks:
+        nb = nbformat.read(path, as_version=4)
+        titles[path.stem] = chapter_title(nb, path.stem)
+        nbformat.write(_prepare(nb, titles[path.stem]), src / path.name)
+    times_file = build_dir / "chapter_times.json"
+    times = json.loads(times_file.read_text()) if times_file.exists() else {}
+    (src / "results.md").write_text(results_markdown(load_results(build_dir / "results"), times))
+    chapter_list = "\n".join(f"- [{titles[p.stem]}]({p.name})" for p in notebooks)
+    (src / "index.md").write_text(
+        "# Learning GP dynamics models from visual observations: the companion\n\n"
+        "The chapters of the book, executed, with their figures and numbers; each page has a button "
+        "to download its notebook, which you can run yourself (`make jupyter`). Start with the "
+        "introduction; the [results page](results.md) puts every number beside the thesis's.\n\n"
+        f"{chapter_list}\n- [Results beside the thesis](results.md)\n")
+    parts = []
+    for caption, prefixes in PARTS:
+        files = [p.stem for p in notebooks if p.stem[:2] in prefixes]
+        if files:
+            parts.append({"caption": caption, "chapters": [{"file": f} for f in files]})
+    parts.append({"caption": "Results", "chapters": [{"file": "results"}]})
+    (src / "_toc.yml").write_text(json.dumps({"format": "jb-book", "root": "index", "parts": parts}, indent=1))
+    config = {
+        "title": "lgp: the companion to the thesis",
+        "author": "the lgp authors, after N. Bosch (TU Munich, 2019)",
+        "only_build_toc_files": True,
+        "execute": {"execute_notebooks": "off"},
+        "parse": {"myst_enable_extensions": ["dollarmath", "amsmath"]},
+        "html": {"announcement": banner(budget_name, device), "use_download_button": True,
+                 "use_repository_button": False, "use_issues_button": False, "use_edit_page_button": False,
+                 "home_page_in_navbar": True},
+        "launch_buttons": {"notebook_interface": "jupyterlab", "binderhub_url": "", "thebe": False},
+        "sphinx": {"config": {
+            "mathjax_path": MATHJAX,
+            "mathjax3_config": None,
+            "mathjax2_config": {"tex2jax": {"inlineMath": [["\\(", "\\)"]], "displayMath": [["\\[", "\\]"]],
+                                            "processEscapes": True,
+                                            # myst-nb marks notebook text tex2jax_ignore and its math "math"
+                                            "processClass": "tex2jax_process|mathjax_process|math|output_area"},
+                                "HTML-CSS": {"availableFonts": ["STIX-Web"], "preferredFont": "STIX-Web",
+                                             "webFont": "STIX-Web", "imageFont": None}},
+            "nb_ipywidgets_js": {},
+            "html_static_path": ["_static"],
+            "html_extra_path": ["_extra"],
+            "html_show_copyright": False,
+            "suppress_warnings": ["mystnb.unknown_mime_type", "myst.header"],
+        }},
+    }
+    (src / "_config.yml").write_text(json.dumps(config, indent=1))
+    return src
+
+
+def build_site(build_dir: Path, budget_name: str, device: str) -> Path:
+    """Render the executed chapters of ``build_dir`` into ``build_dir/site/html``; returns its
+    ``index.html``. Raises with Jupyter Book's own output when the build fails."""
+    src = write_sources(build_dir, budget_name, device)
+    out = Path(build_dir) / "site"
+    if out.exists():
+        shutil.rmtree(out)
+    jupyter_book = [sys.executable, "-c", "from jupyter_book.cli.main import main; main()"]
+    proc = subprocess.run([*jupyter_book, "build", str(src), "--path-output", str(out), "--builder", "html"],
+                          capture_output=True, text=True)
+    index = out / "_build" / "html" / "index.html"
+    if proc.returncode != 0 or not index.exists():
+        raise RuntimeError(f"the book site did not build:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return index
+
+
+def _chromium() -> str | None:
+    return next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
+
+
+def _resources(dom: str) -> list[str]:
+    """The files a page loads: scripts, stylesheets, images (after its scripts ran)."""
+    import re
+
+    found = re.findall(r'<(?:script|img)\b[^>]*\bsrc="([^"]+)"', dom)
+    found += [h for tag, h in re.findall(r'<link\b([^>]*)\bhref="([^"]+)"', dom) if "stylesheet" in tag or "preload" in tag]
+    return found
+
+
+def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int = 120) -> list[str]:
+    """Open every page of the built site in headless Chromium with name resolution switched off (so
+    nothing can come from the internet) and return what a reader would find wrong: a script,
+    stylesheet or image that is not in the built folder, mathematics left as raw TeX, a page without
+    the table of contents or previous / next links. Writes a screenshot of each page to
+    ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
+    import re
+    from urllib.parse import unquote, urlparse
+
+    browser = _chromium()
+    if browser is None:
+        raise RuntimeError("no Chromium found; install it (Debian: apt-get install chromium) to check the site")
+    html_dir = Path(html_dir)
+    shots = Path(screenshot_dir) if screenshot_dir else html_dir.parent / "screenshots"
+    shots.mkdir(parents=True, exist_ok=True)
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP * ~NOTFOUND",
+             "--virtual-time-budget=20000"]
+    problems = []
+    pages = [p for p in sorted(html_dir.glob("*.html")) if p.name not in ("genindex.html", "search.html")]
+    for page in pages:
+        url = page.resolve().as_uri()
+        dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True,
+                             timeout=timeout).stdout
+        subprocess.run([browser, *flags, "--window-size=1400,2000", f"--screenshot={shots / (page.stem + '.png')}", url],
+                       capture_output=True, timeout=timeout)
+        if not dom:
+            problems.append(f"{page.name}: the page did not load")
+            continue
+        for ref in _resources(dom):
+            parsed = urlparse(ref)
+            if parsed.scheme in ("http", "https") or ref.startswith("//"):
+                problems.append(f"{page.name}: loads {ref} from the internet")
+            elif not parsed.scheme and not (page.parent / unquote(parsed.path)).exists():
+                problems.append(f"{page.name}: {ref} is missing from the built folder")
+        main = re.search(r'<main\b.*?</main>', dom, re.S)
+        text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)\b.*?</\1>", " ", main.group(0) if main else dom, flags=re.S))
+        if "$$" in text or re.search(r"\\\(|\\\[", text):
+            problems.append(f"{page.name}: mathematics left as raw TeX")
+        if 'class="math' in dom and "MathJax_Preview" not in dom and "MathJax" not in text and 'class="MathJax' not in dom:
+            problems.append(f"{page.name}: MathJax did not typeset the page")
+        if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
+            problems.append(f"{page.name}: no table of contents or previous / next links")
+    return problems
