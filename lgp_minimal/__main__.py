@@ -3,7 +3,9 @@
     python -m lgp_minimal book [--budget ci|cpu|full] [--device cpu|cuda] [--only CHAPTER ...]
     python -m lgp_minimal site-check [--build-dir build]
     python -m lgp_minimal models [--budget cpu] [--only NAME ...] [--check] [--device cuda]
-    python -m lgp_minimal exercises [--check]
+    python -m lgp_minimal exercises [--check] [--force]
+    python -m lgp_minimal exercises start CHAPTER [--into work]
+    python -m lgp_minimal grade SUBMISSIONS [--timeout 120] [--out grades.csv]
 """
 from __future__ import annotations
 
@@ -41,11 +43,25 @@ def main(argv: list[str] | None = None) -> int:
     models.add_argument("--device", default=None, help="where to train (default: $LGP_DEVICE or cpu)")
     models.add_argument("--check", action="store_true",
                         help="train nothing; exit 1 unless every model of the budget is stored intact")
-    ex = sub.add_parser("exercises", help="regenerate exercises/ from solutions/")
+    ex = sub.add_parser("exercises", help="regenerate exercises/ from solutions/ (never over a notebook "
+                        "edited since it was generated, unless --force), or `start` a student's copy")
+    ex.add_argument("action", nargs="?", choices=["start"],
+                    help="start CHAPTER: copy the blank exercise into your working folder (--into)")
+    ex.add_argument("chapter", nargs="?", help="with start: part of the exercise's name, e.g. 03_3")
+    ex.add_argument("--into", type=Path, default=REPO_ROOT / "work",
+                    help="with start: the folder for your copies (default: work/, which git ignores)")
     ex.add_argument("--check", action="store_true",
-                    help="write nothing; exit 1 if exercises/ is stale")
+                    help="write nothing; say what is out of date or edited, exit 1 if anything is")
+    ex.add_argument("--force", action="store_true",
+                    help="also regenerate edited notebooks, after backing each up to exercises/.backup/")
     ex.add_argument("--solutions-dir", type=Path, default=REPO_ROOT / "solutions")
     ex.add_argument("--exercises-dir", type=Path, default=REPO_ROOT / "exercises")
+    gr = sub.add_parser("grade", help="run every submitted exercise notebook against the official checks "
+                        "of solutions/ and write grades.csv")
+    gr.add_argument("submissions", type=Path, help="a folder with one subfolder of notebooks per student")
+    gr.add_argument("--solutions-dir", type=Path, default=REPO_ROOT / "solutions")
+    gr.add_argument("--timeout", type=int, default=120, help="seconds per cell before it is interrupted")
+    gr.add_argument("--out", type=Path, default=None, help="the CSV (default: SUBMISSIONS/grades.csv)")
     args = parser.parse_args(argv)
 
     if args.command == "book":
@@ -57,6 +73,16 @@ def main(argv: list[str] | None = None) -> int:
                           args.device)
     if args.command == "models":
         return models_command(args, parser)
+    if args.command == "grade":
+        from .grading import grade, summary_table
+
+        try:
+            rows = grade(args.submissions, args.solutions_dir, args.out, args.timeout)
+        except ValueError as err:
+            parser.error(str(err))
+        print(summary_table(rows))
+        print(f"\none row per check: {args.out or args.submissions / 'grades.csv'}")
+        return 0
     if args.command == "site-check":
         from .site import check_site
 
@@ -67,15 +93,35 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(problems) if problems else
               f"every page of {html_dir} reads offline; screenshots in {args.build_dir / 'screenshots'}")
         return 1 if problems else 0
-    changed = generate_exercises(args.solutions_dir, args.exercises_dir, check=args.check)
-    if args.check:
-        if changed:
-            print("exercises/ is stale; run `python -m lgp_minimal exercises`. Stale:\n"
-                  + "\n".join(f"  {p}" for p in changed))
+    return exercises_command(args, parser)
+
+
+def exercises_command(args, parser) -> int:
+    from .exercise_generation import STATUS_TEXT, exercise_status, start_exercise
+
+    if args.action == "start":
+        if not args.chapter:
+            parser.error("exercises start needs a chapter, e.g. `python -m lgp_minimal exercises start 03_3`")
+        try:
+            copy = start_exercise(args.chapter, args.exercises_dir, args.into)
+        except (ValueError, FileExistsError) as err:
+            print(err)
             return 1
-        print("exercises/ is up to date")
+        print(f"your copy: {copy} (open it with `make jupyter`; regenerating exercises/ never touches it)")
         return 0
-    print(f"wrote {len(changed)} exercise notebook(s)" + "".join(f"\n  {p}" for p in changed))
+    if args.check:
+        stale = {p: s for p, s in exercise_status(args.solutions_dir, args.exercises_dir).items()
+                 if s != "up to date"}
+        for path, state in stale.items():
+            print(f"{path}: {STATUS_TEXT[state]}")
+        if not stale:
+            print("exercises/ is up to date")
+        return 1 if stale else 0
+    written = generate_exercises(args.solutions_dir, args.exercises_dir, force=args.force)
+    print(f"wrote {len(written)} exercise notebook(s)" + "".join(f"\n  {p}" for p in written))
+    for path, state in exercise_status(args.solutions_dir, args.exercises_dir).items():
+        if state != "up to date":
+            print(f"left alone: {path}: {STATUS_TEXT[state]}")
     return 0
 
 

@@ -2,17 +2,47 @@
 
 A solution notebook marks what the student writes with ``### BEGIN SOLUTION`` / ``### END SOLUTION``
 lines. :func:`make_exercise` replaces each region by its ``# Hint:`` lines (kept from inside the
-region), ``# YOUR CODE HERE`` and ``raise NotImplementedError`` (markdown regions by "*Your answer
-here.*"), and clears all outputs. ``python -m lgp_minimal exercises [--check]`` runs
+region: what to think about), ``# YOUR CODE HERE`` and ``raise NotImplementedError`` (markdown
+regions by "*Your answer here.*"), and clears all outputs. A region's ``# Hint 2:`` lines (which
+equation or function) go into a folded "A second hint" below the cell, for a student who needs it. ``python -m lgp_minimal exercises [--check] [--force]`` runs
 :func:`generate_exercises`.
+
+A student's work is never lost to a regeneration. Every generated notebook records the fingerprint
+of the sources it was generated with (``metadata.lgp_exercise``); :func:`exercise_status` tells a
+blank that is merely *out of date* with ``solutions/`` (rewritten) from one that was *edited*
+(left alone unless ``force``, and then backed up to ``exercises/.backup/`` first). Students work in
+their own copies: :func:`start_exercise` (``python -m lgp_minimal exercises start 03_3``) copies a
+blank into ``work/``, which git ignores, and never overwrites a copy that exists.
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import shutil
+import time
 from pathlib import Path
 
 import nbformat
 
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+CELL_KEY = "lgp_exercise_cell"     # each generated cell's place in its solution notebook (for grading)
+
+
+HINT, SECOND_HINT = "# Hint:", "# Hint 2:"
+
+
+def second_hints(source: str) -> list[str]:
+    """The text of a cell's ``# Hint 2:`` lines inside its solution regions."""
+    inside, hints = False, []
+    for line in source.splitlines():
+        stripped = line.strip()
+        if stripped.startswith(BEGIN):
+            inside = True
+        elif stripped.startswith(END):
+            inside = False
+        elif inside and stripped.startswith(SECOND_HINT):
+            hints.append(stripped[len(SECOND_HINT):].strip())
+    return hints
 
 
 def strip_solutions(source: str, markdown: bool = False) -> str:
@@ -35,7 +65,7 @@ def strip_solutions(source: str, markdown: bool = False) -> str:
                 out.append(f'{indent}raise NotImplementedError("complete this exercise")')
             region = None
         elif region is not None:
-            if stripped.startswith("# Hint:"):
+            if stripped.startswith(HINT):
                 region.append(line)
         else:
             out.append(line)
@@ -44,37 +74,118 @@ def strip_solutions(source: str, markdown: bool = False) -> str:
     return "\n".join(out)
 
 
+def sources_fingerprint(nb: nbformat.NotebookNode) -> str:
+    """sha256 of a notebook's cell types and sources (not its outputs: running a blank is not
+    editing it)."""
+    text = json.dumps([[c.cell_type, c.source] for c in nb.cells])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def make_exercise(solution: nbformat.NotebookNode) -> nbformat.NotebookNode:
-    """The student version of a solution notebook: regions replaced, outputs cleared."""
+    """The student version of a solution notebook: regions replaced, outputs cleared, and the
+    fingerprint of its sources recorded."""
     nb = nbformat.from_dict(solution)
-    for cell in nb.cells:
+    cells = []
+    for i, cell in enumerate(nb.cells):
+        cell.metadata[CELL_KEY] = i
+        hints = second_hints(cell.source) if cell.cell_type == "code" else []
         if cell.cell_type in ("code", "markdown"):
             cell.source = strip_solutions(cell.source, markdown=cell.cell_type == "markdown")
         if cell.cell_type == "code":
             cell.outputs, cell.execution_count = [], None
+        cells.append(cell)
+        if hints:
+            hint = nbformat.v4.new_markdown_cell(
+                "<details><summary>A second hint</summary>\n\n" + " ".join(hints) + "\n\n</details>")
+            if nb.nbformat_minor >= 5:                   # a fixed id, so that the blank is reproducible
+                hint["id"] = f"second-hint-{i}"
+            else:
+                hint.pop("id", None)
+            cells.append(hint)
+    nb.cells = cells
     nb.metadata.pop("widgets", None)
+    nb.metadata["lgp_exercise"] = {"generated_sources": sources_fingerprint(nb)}
     return nb
 
 
-def generate_exercises(solutions_dir: Path, exercises_dir: Path, check: bool = False) -> list[Path]:
-    """Write exercises/ from solutions/; with ``check``, write nothing and return the stale files.
+STATUS_TEXT = {
+    "up to date": "up to date",
+    "missing": "missing (regenerate with `python -m lgp_minimal exercises`)",
+    "out of date": "out of date with solutions/ (regenerate with `python -m lgp_minimal exercises`)",
+    "edited": "edited since it was generated: someone's answers may be in it. Regenerating leaves it "
+              "alone; `python -m lgp_minimal exercises --force` backs it up to exercises/.backup/ first",
+    "orphaned": "has no solution notebook in solutions/",
+}
 
-    Returns the files written (or, with ``check``, those missing, different or orphaned).
-    """
+
+def _generated(src: Path) -> tuple[nbformat.NotebookNode, str]:
+    nb = make_exercise(nbformat.read(src, as_version=4))
+    return nb, nbformat.writes(nb) + "\n"
+
+
+def exercise_status(solutions_dir: Path, exercises_dir: Path) -> dict[Path, str]:
+    """Each exercise notebook's status (a key of ``STATUS_TEXT``)."""
     solutions_dir, exercises_dir = Path(solutions_dir), Path(exercises_dir)
     if not solutions_dir.is_dir():
         raise ValueError(f"solutions_dir {solutions_dir} is not a folder")
-    changed = []
-    wanted = set()
+    status = {}
     for src in sorted(solutions_dir.glob("*.ipynb")):
         target = exercises_dir / src.name
-        wanted.add(target.name)
-        text = nbformat.writes(make_exercise(nbformat.read(src, as_version=4))) + "\n"
-        if not target.exists() or target.read_text() != text:
-            changed.append(target)
-            if not check:
-                exercises_dir.mkdir(parents=True, exist_ok=True)
-                target.write_text(text)
+        if not target.exists():
+            status[target] = "missing"
+            continue
+        blank, text = _generated(src)
+        if target.read_text() == text:
+            status[target] = "up to date"
+            continue
+        current = nbformat.read(target, as_version=4)
+        recorded = current.metadata.get("lgp_exercise", {}).get("generated_sources")
+        untouched = sources_fingerprint(current) in (recorded, blank.metadata["lgp_exercise"]["generated_sources"])
+        status[target] = "out of date" if untouched else "edited"
     if exercises_dir.is_dir():
-        changed += [p for p in sorted(exercises_dir.glob("*.ipynb")) if p.name not in wanted]
-    return changed
+        wanted = {src.name for src in solutions_dir.glob("*.ipynb")}
+        status.update({p: "orphaned" for p in sorted(exercises_dir.glob("*.ipynb")) if p.name not in wanted})
+    return status
+
+
+def generate_exercises(solutions_dir: Path, exercises_dir: Path, check: bool = False,
+                       force: bool = False) -> list[Path]:
+    """Write exercises/ from solutions/; with ``check``, write nothing and return the stale files.
+
+    A notebook edited since it was generated is left as it is (and returned among the stale ones)
+    unless ``force``; then it is first copied to ``exercises/.backup/NAME.<time>.ipynb``. Returns the
+    files written (with ``check``: those missing, out of date, edited or orphaned).
+    """
+    solutions_dir, exercises_dir = Path(solutions_dir), Path(exercises_dir)
+    status = exercise_status(solutions_dir, exercises_dir)
+    stale = [p for p, s in status.items() if s != "up to date"]
+    if check:
+        return stale
+    written = []
+    for target, state in status.items():
+        if state in ("missing", "out of date") or (state == "edited" and force):
+            if state == "edited":
+                backup = exercises_dir / ".backup" / f"{target.stem}.{time.strftime('%Y%m%d-%H%M%S')}.ipynb"
+                backup.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(target, backup)
+            exercises_dir.mkdir(parents=True, exist_ok=True)
+            target.write_text(_generated(solutions_dir / target.name)[1])
+            written.append(target)
+    return written
+
+
+def start_exercise(name: str, exercises_dir: Path, work_dir: Path) -> Path:
+    """Copy the blank exercise whose file name contains ``name`` into ``work_dir`` for a student to
+    fill in; refuses to overwrite a copy that exists. Returns the copy's path."""
+    exercises_dir, work_dir = Path(exercises_dir), Path(work_dir)
+    matches = [p for p in sorted(exercises_dir.glob("*.ipynb")) if name in p.stem]
+    if len(matches) != 1:
+        names = ", ".join(p.stem for p in sorted(exercises_dir.glob("*.ipynb")))
+        raise ValueError(f"{'no' if not matches else 'more than one'} exercise matches {name!r}; "
+                         f"the exercises are: {names}")
+    target = work_dir / matches[0].name
+    if target.exists():
+        raise FileExistsError(f"{target} exists (your work so far); open it, or move it away to start again")
+    work_dir.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(matches[0], target)
+    return target

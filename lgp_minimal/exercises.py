@@ -11,7 +11,11 @@ environments and data (Sections 5.1, 5.2): ``check_stack_frames``, ``check_cartp
 GP dynamics on states (Sections 4.2, 4.6.1): ``check_dynamics_mean``, ``check_mean_propagation``;
 sampling trajectories (Section 4.6.2): ``check_mm_mean``; neural networks and VAEs (Section 3.2.7):
 ``check_reparametrize``, ``check_vae_loss``; latent GP dynamics (Sections 4.4.2, 5.7.2):
-``check_sod_terms``, ``check_logistic_lr``.
+``check_sod_terms``, ``check_logistic_lr``; planning (Section 4.7): ``check_cem_refit``,
+``check_mpc_loop``; the experiments of Chapter 5 (``exercises_experiments``):
+``check_reconstruction_error``, ``check_svr_regression`` (5.5), ``check_set_evidence``,
+``check_image_errors`` (5.7), ``check_reward_data``, ``check_latent_mpc_action`` (5.8),
+``check_update_evidence``, ``check_plan_error`` (5.9).
 """
 from __future__ import annotations
 
@@ -23,9 +27,12 @@ import torch
 from .data import stack_frames
 from .envs import cartpole_reward
 from .exercise_generation import generate_exercises, make_exercise, strip_solutions
-from .exercise_compare import DT, _compare, _tensor
+from .exercise_compare import DT, CheckFailed, _compare, _tensor, call_student
 from .exercises_latent import (check_logistic_lr, check_reparametrize, check_sod_terms,
                                check_vae_loss)
+from .exercises_experiments import (check_image_errors, check_latent_mpc_action, check_plan_error,
+                                   check_reconstruction_error, check_reward_data, check_set_evidence,
+                                   check_svr_regression, check_update_evidence)
 from .exercises_planning import check_cem_refit, check_mpc_loop
 from .gp import GP
 from .kernels import rbf
@@ -64,7 +71,7 @@ def check_rbf(student_rbf: Callable, n_cases: int = 20, seed: int = 0) -> None:
             "the outputscale is squared (it already is sigma_f^2)": s**2 * torch.exp(-0.5 * (d2 / l**2).sum(-1)),
             "the outputscale is left out": torch.exp(-0.5 * (d2 / l**2).sum(-1)),
         }
-        worst = max(worst, _compare("rbf(x1, x2, lengthscale, outputscale)", student_rbf(*args),
+        worst = max(worst, _compare("rbf(x1, x2, lengthscale, outputscale)", call_student(student_rbf, *args),
                                     expected, _describe(N, M, D), rtol=1e-8, atol=1e-12,
                                     diagnoses=diagnoses))
     print(f"check_rbf: correct on {n_cases} random cases (max abs error {worst:.1e})")
@@ -82,10 +89,10 @@ def check_posterior(student_posterior: Callable, n_cases: int = 20, seed: int = 
     """
     worst = 0.0
     for _, _, N, M, D, c in _cases(seed, n_cases):
-        result = student_posterior(c["x1"], c["y"], c["x2"], c["lengthscale"], c["outputscale"],
-                                   c["noise"])
+        result = call_student(student_posterior, c["x1"], c["y"], c["x2"], c["lengthscale"],
+                              c["outputscale"], c["noise"])
         if not (isinstance(result, tuple) and len(result) == 2):
-            raise AssertionError("posterior(...) should return a tuple (mean, variance)")
+            raise CheckFailed("posterior(...) should return a tuple (mean, variance)")
         with torch.no_grad():
             mean, var = _library_gp(c).predict(c["x2"])
             _, var_y = _library_gp(c).predict(c["x2"], noise=True)
@@ -98,11 +105,23 @@ def check_posterior(student_posterior: Callable, n_cases: int = 20, seed: int = 
           f"(max abs error {worst:.1e})")
 
 
+def _mll_without_noise(c) -> torch.Tensor:
+    """Eq. (3.3.13) with K in place of K + sigma_n^2 I (the classic slip), or NaN where K is singular."""
+    K = rbf(c["x1"], c["x1"], c["lengthscale"], c["outputscale"]) + 1e-12 * torch.eye(len(c["x1"]), dtype=DT)
+    try:
+        L = torch.linalg.cholesky(K)
+    except RuntimeError:
+        return torch.tensor(float("nan"), dtype=DT)
+    alpha = torch.cholesky_solve(c["y"][:, None], L)[:, 0]
+    return (-0.5 * c["y"] @ alpha - torch.log(torch.diagonal(L)).sum()
+            - 0.5 * len(c["y"]) * np.log(2 * np.pi))
+
+
 def check_mll(student_mll: Callable, n_cases: int = 20, seed: int = 2) -> None:
     """Check ``student_mll(train_x, train_y, lengthscale, outputscale, noise) -> ()``, Eq. (3.3.13)."""
     worst = 0.0
     for _, _, N, M, D, c in _cases(seed, n_cases):
-        got = student_mll(c["x1"], c["y"], c["lengthscale"], c["outputscale"], c["noise"])
+        got = call_student(student_mll, c["x1"], c["y"], c["lengthscale"], c["outputscale"], c["noise"])
         if isinstance(got, torch.Tensor) and got.numel() == 1:
             got = got.reshape(())
         with torch.no_grad():
@@ -114,6 +133,7 @@ def check_mll(student_mll: Callable, n_cases: int = 20, seed: int = 2) -> None:
             "the data-fit term is not halved": 2 * terms["data_fit"] + terms["complexity"] + terms["constant"],
             "it is divided by N (that is the per-point MLL)": expected / N,
             "the sign is flipped (that is the negative MLL)": -expected,
+            "the noise sigma_n^2 is left out of K_y = K + sigma_n^2 I": _mll_without_noise(c),
         }
         worst = max(worst, _compare("the marginal log-likelihood", got, expected, _describe(N, M, D),
                                     rtol=1e-8, atol=1e-10, diagnoses=diagnoses))
@@ -127,7 +147,7 @@ def _as_float_tensor(name, value):
     try:
         return torch.as_tensor(np.asarray(value, dtype=np.float64))
     except (TypeError, ValueError):
-        raise AssertionError(f"{name} should be a numpy array, got {type(value).__name__}")
+        raise CheckFailed(f"{name} should be a numpy array, got {type(value).__name__}")
 
 
 def check_stack_frames(student_stack: Callable, n_cases: int = 10, seed: int = 3) -> None:
@@ -142,7 +162,7 @@ def check_stack_frames(student_stack: Callable, n_cases: int = 10, seed: int = 3
         diagnoses = {"the frames are in the wrong order (o_t = [i_t, i_(t-1)]: the current frame first)":
                      torch.as_tensor(swapped),
                      "the frames are not scaled to [0, 1] (divide by 255)": expected * 255}
-        got = student_stack(frames.copy())
+        got = call_student(student_stack, frames)
         _compare("stack_frames(frames)", _as_float_tensor("stack_frames(frames)", got), expected,
                  f"frames of shape {frames.shape}", rtol=1e-6, atol=1e-6, diagnoses=diagnoses)
     print(f"check_stack_frames: correct on {n_cases} random frame sequences")
@@ -164,7 +184,7 @@ def check_cartpole_reward(student_reward: Callable, n_cases: int = 200, seed: in
                  torch.as_tensor(cartpole_reward(x, theta, theta_dot, 10 * u)),
                  "a factor is missing its (1 + ...) / 2 or (4 + ...) / 5 averaging":
                  torch.as_tensor(up * 0.1 ** ((x / 2) ** 2) * (1 - u**2) * 0.1 ** ((theta_dot / 5) ** 2))}
-    got = student_reward(x, theta, theta_dot, u)
+    got = call_student(student_reward, x, theta, theta_dot, u)
     _compare("cartpole_reward(x, theta, theta_dot, u)", _as_float_tensor("the reward", got), expected,
              f"{len(x)} states (the first five: at rest upright, x at the margin 2, hanging, "
              f"theta_dot at the margin 5, full control)", rtol=1e-7, atol=1e-10, diagnoses=diagnoses)
@@ -195,8 +215,7 @@ def check_dynamics_mean(student_mean: Callable, n_cases: int = 10, seed: int = 5
                      _zero_mean_prediction(S, A, S_next, states, actions, hyp),
                      "the mean is added but the GP was fitted to S_next instead of S_next - S":
                      states + _zero_mean_prediction(S, A, S_next, states, actions, hyp)}
-        got = student_mean(S.clone(), A.clone(), S_next.clone(), states.clone(), actions.clone(),
-                           *(v.clone() for v in hyp.values()))
+        got = call_student(student_mean, S, A, S_next, states, actions, *hyp.values())
         _compare("the predicted next-state mean", got, expected,
                  f"N={N} transitions, B={B} queries, S={E} state and A={Adim} action dimensions",
                  diagnoses=diagnoses)
@@ -240,7 +259,7 @@ def check_mean_propagation(student_propagation: Callable, n_cases: int = 10, see
         if H > 1:
             diagnoses["every step starts again from s0 instead of the previous prediction"] = \
                 torch.stack([predict(s0, actions[:, t]) for t in range(H)], 1)
-        got = student_propagation(predict, s0.clone(), actions.clone())
+        got = call_student(student_propagation, predict, s0, actions)
         _compare("the propagated states", got, expected, f"B={B} sequences of H={H} steps, S={S}",
                  diagnoses=diagnoses)
     print(f"check_mean_propagation: correct on {n_cases} random cases")
@@ -272,7 +291,7 @@ def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -
             Lam = torch.diag(l**2)
             quad2 = (nu * torch.linalg.solve(S + Lam, nu.T).T).sum(-1)
             no_det = sf2 * (beta * torch.exp(-0.5 * quad2)).sum()
-        got = student_mm_mean(X.clone(), beta.clone(), l.clone(), sf2.clone(), m.clone(), S.clone())
+        got = call_student(student_mm_mean, X, beta, l, sf2, m, S)
         if isinstance(got, torch.Tensor) and got.numel() == 1:
             got = got.reshape(())
         _compare("the moment-matching mean", got, expected, f"N={N} points in D={D} dimensions",

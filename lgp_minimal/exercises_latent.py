@@ -9,7 +9,7 @@ from typing import Callable
 
 import torch
 
-from .exercise_compare import DT, _compare, _compare_grads
+from .exercise_compare import DT, CheckFailed, _compare, _compare_grads, call_student
 from .gp import GP
 
 
@@ -24,7 +24,7 @@ def check_reparametrize(student_reparametrize: Callable, n_cases: int = 10, seed
         logvar = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
         eps = torch.randn(B, J, generator=g, dtype=DT)
         expected = mean + torch.exp(0.5 * logvar) * eps
-        got = student_reparametrize(mean, logvar, eps.clone())
+        got = call_student(student_reparametrize, mean, logvar, eps)
         case = f"B={B}, J={J}"
         with torch.no_grad():
             diagnoses = {"the variance exp(logvar) scales eps instead of the standard deviation":
@@ -57,7 +57,7 @@ def check_vae_loss(student_vae_loss: Callable, n_cases: int = 6, seed: int = 9) 
         z = mean + torch.exp(0.5 * logvar) * eps
         rec, kl = bce(decoder.logits(z), obs), gaussian_kl(mean, logvar)
         expected = rec + beta * kl
-        got = student_vae_loss(obs.clone(), decoder, mean, logvar, eps.clone(), beta)
+        got = call_student(student_vae_loss, obs, decoder, mean, logvar, eps, beta)
         case = f"B={B}, J={J}, beta={beta:g}"
         with torch.no_grad():
             diagnoses = {"the KL has the wrong sign": rec - beta * kl,
@@ -99,10 +99,9 @@ def check_sod_terms(student_terms: Callable, n_cases: int = 6, seed: int = 10) -
             mll = batch_mll(gp, s, a, s2).sum()
             zero_mean = GP(torch.cat([s, a], -1), s2, lengthscale=gp.lengthscale, outputscale=gp.outputscale,
                            noise=gp.noise).log_marginal_likelihood().sum()
-        got = student_terms(next_obs.clone(), decoded.clone(), None if logvar is None else logvar.clone(),
-                            s.clone(), a.clone(), s2.clone(), gp, T)
+        got = call_student(student_terms, next_obs, decoded, logvar, s, a, s2, gp, T)
         if not (isinstance(got, (tuple, list)) and len(got) == 3):
-            raise AssertionError("return the three terms (I, II, III) as a tuple")
+            raise CheckFailed("return the three terms (I, II, III) as a tuple")
         got = [torch.as_tensor(v, dtype=DT).detach().reshape(()) for v in got]
         case = f"B={B} of T={T} transitions, J={J}, {'probabilistic' if logvar is not None else 'Dirac'} encoder"
         _compare("term I (reconstruction)", got[0], rec, case, rtol=1e-6, atol=1e-6,
@@ -130,13 +129,13 @@ def check_logistic_lr(student_lr: Callable, seed: int = 11) -> None:
     for eta0, eta_star, E in ((1e-5, 0.05, 1000), (1e-4, 0.1, 50), (1e-3, 0.01, 7)):
         for t in (0, E / 2, E, 2 * E, 5 * E):
             expected = logistic_lr(t, eta0, eta_star, E)
-            got = float(student_lr(t, eta0, eta_star, E))
+            got = float(call_student(student_lr, t, eta0, eta_star, E))
             if not math.isclose(got, expected, rel_tol=1e-6):
                 k = math.log(eta_star / eta0 - 1) / (E * eta_star)
                 hint = ""
                 if math.isclose(got, eta_star * eta0 / (eta0 + (eta_star - eta0) * math.exp(-k * t)), rel_tol=1e-6):
                     hint = " It matches exp(-k t): the exponent is -eta* k t."
-                raise AssertionError(f"eta({t:g}) for eta0={eta0:g}, eta*={eta_star:g}, E={E:g}: got "
+                raise CheckFailed(f"eta({t:g}) for eta0={eta0:g}, eta*={eta_star:g}, E={E:g}: got "
                                      f"{got:.6g}, expected {expected:.6g} (eta(E) should be eta*/2 = "
                                      f"{eta_star / 2:g}).{hint}")
     print("check_logistic_lr: correct at 0, E/2, E, 2E and 5E for three schedules")

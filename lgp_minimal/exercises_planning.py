@@ -7,7 +7,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from .exercise_compare import DT, _compare
+from .exercise_compare import DT, CheckFailed, _compare, call_student
 
 
 def check_cem_refit(student_refit: Callable, n_cases: int = 10, seed: int = 12) -> None:
@@ -23,15 +23,19 @@ def check_cem_refit(student_refit: Callable, n_cases: int = 10, seed: int = 12) 
         actions = torch.randn(J, H, A, generator=g, dtype=DT)
         returns = torch.randn(J, generator=g, dtype=DT)
         mean, std = cem_refit(actions, returns, K)
-        got = student_refit(actions.clone(), returns.clone(), K)
+        got = call_student(student_refit, actions, returns, K)
         if not (isinstance(got, (tuple, list)) and len(got) == 2):
-            raise AssertionError("return the new mean and standard deviation as a tuple (mean, std)")
+            raise CheckFailed("return the new mean and standard deviation as a tuple (mean, std)")
         case = f"J={J}, H={H}, A={A}, K={K}"
         worst = actions[torch.topk(-returns, K).indices]
         top = actions[torch.topk(returns, K).indices]
         _compare("the new mean", got[0], mean, case,
                  diagnoses={"the K lowest returns are kept instead of the highest": worst.mean(0),
-                            "all J candidates are averaged instead of the K elites": actions.mean(0)})
+                            "all J candidates are averaged instead of the K elites": actions.mean(0),
+                            "K - 1 elites are kept instead of K (an off-by-one)":
+                                actions[torch.topk(returns, K - 1).indices].mean(0),
+                            "K + 1 elites are kept instead of K (an off-by-one)":
+                                actions[torch.topk(returns, min(K + 1, J)).indices].mean(0)})
         _compare("the new standard deviation", got[1], std, case,
                  diagnoses={"the unbiased 1 / (K - 1) estimate is used (Eq. 4.7.5 has 1 / K)": top.std(0),
                             "the variance is returned instead of the standard deviation": std**2,
@@ -60,7 +64,7 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
     def plan(belief, t):
         belief = torch.as_tensor(belief, dtype=torch.float64).reshape(-1)
         if belief.shape != (3,):
-            raise AssertionError(f"plan expects the observed state (3,) [cos, sin, theta_dot], got shape "
+            raise CheckFailed(f"plan expects the observed state (3,) [cos, sin, theta_dot], got shape "
                                  f"{tuple(belief.shape)}")
         result = cem(lambda a: planned_return(model, reward, belief, a), sizes["horizon"], 1, (-2.0, 2.0),
                      sizes["iterations"], sizes["candidates"], sizes["elites"], seed=int(t))
@@ -70,29 +74,29 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
     expected = mpc_episode(env, model, reward, steps, seed=0, progress=False, **sizes)
     got = student_loop(env, plan, steps)
     if not (isinstance(got, (tuple, list)) and len(got) == 3):
-        raise AssertionError("return (states, actions, rewards)")
+        raise CheckFailed("return (states, actions, rewards)")
     states, actions, rewards = (np.asarray(v, dtype=np.float64) for v in got)
     if len(calls) == 1 and steps > 1:
-        raise AssertionError("plan was called once: that is open-loop control. MPC plans again from the "
+        raise CheckFailed("plan was called once: that is open-loop control. MPC plans again from the "
                              "new observed state at every step and applies only the first action")
     if len(calls) != steps:
-        raise AssertionError(f"plan was called {len(calls)} times for {steps} steps; call it once per step")
+        raise CheckFailed(f"plan was called {len(calls)} times for {steps} steps; call it once per step")
     start = torch.as_tensor(env.unwrapped.observe(expected["states"][0]), dtype=torch.float64)
     if steps > 1 and all(torch.allclose(c[0], calls[0][0]) for c in calls) and \
             not torch.allclose(start, torch.as_tensor(env.unwrapped.observe(expected["states"][1]), dtype=torch.float64)):
-        raise AssertionError("every plan starts from the same belief: observe the environment's new state "
+        raise CheckFailed("every plan starts from the same belief: observe the environment's new state "
                              "(env.unwrapped.observe(env.unwrapped.state)) before planning each step")
     if [c[1] for c in calls] != list(range(steps)):
-        raise AssertionError(f"plan(belief, t) must be called with t = 0, 1, ..., {steps - 1}; got "
+        raise CheckFailed(f"plan(belief, t) must be called with t = 0, 1, ..., {steps - 1}; got "
                              f"{[c[1] for c in calls]}")
     for name, g_, e_ in (("actions", actions, expected["actions"]), ("states", states, expected["states"]),
                          ("rewards", rewards, expected["rewards"])):
         if g_.shape != e_.shape:
-            raise AssertionError(f"{name} has shape {g_.shape}, expected {e_.shape}")
+            raise CheckFailed(f"{name} has shape {g_.shape}, expected {e_.shape}")
         if not np.allclose(g_, e_, rtol=1e-5, atol=1e-5):
             t = int(np.flatnonzero(~np.isclose(g_, e_, rtol=1e-5, atol=1e-5).reshape(len(g_), -1).all(-1))[0])
             hint = ""
             if name == "actions" and np.allclose(actions.reshape(-1), [c[2][-1, 0].item() for c in calls], atol=1e-5):
                 hint = " They are the last action of each plan: apply the first one."
-            raise AssertionError(f"{name} differ from MPC's at index {t}: got {g_[t]}, expected {e_[t]}.{hint}")
+            raise CheckFailed(f"{name} differ from MPC's at index {t}: got {g_[t]}, expected {e_[t]}.{hint}")
     print(f"check_mpc_loop: the same states, actions and rewards as control.mpc_episode over {steps} steps")

@@ -51,11 +51,47 @@ def test_generate_and_check_staleness(tmp_path):
     assert not exe.exists()                                                 # check writes nothing
     generate_exercises(sol, exe)
     assert generate_exercises(sol, exe, check=True) == []
-    (exe / "a.ipynb").write_text((exe / "a.ipynb").read_text().replace("YOUR CODE", "MY CODE"))
-    assert generate_exercises(sol, exe, check=True) == [exe / "a.ipynb"]     # edited by hand
-    generate_exercises(sol, exe)
     (exe / "orphan.ipynb").write_text("{}")
     assert generate_exercises(sol, exe, check=True) == [exe / "orphan.ipynb"]
+
+
+def test_regeneration_never_loses_a_students_answers(tmp_path):
+    from lgp_minimal.exercise_generation import exercise_status
+    sol, exe = tmp_path / "solutions", tmp_path / "exercises"
+    sol.mkdir()
+    nbformat.write(_solution_nb(), sol / "a.ipynb")
+    generate_exercises(sol, exe)
+    answered = (exe / "a.ipynb").read_text().replace("# YOUR CODE HERE", "x = 42  # my answer")
+    (exe / "a.ipynb").write_text(answered)
+    assert exercise_status(sol, exe)[exe / "a.ipynb"] == "edited"
+    assert generate_exercises(sol, exe) == [] and (exe / "a.ipynb").read_text() == answered   # left alone
+    assert generate_exercises(sol, exe, force=True) == [exe / "a.ipynb"]
+    backups = list((exe / ".backup").glob("a.*.ipynb"))
+    assert len(backups) == 1 and backups[0].read_text() == answered                          # kept
+    assert exercise_status(sol, exe)[exe / "a.ipynb"] == "up to date"
+    # a blank that the solutions moved past is "out of date", and is rewritten without --force
+    changed = _solution_nb()
+    changed.cells[0].source = "# a new first line\n" + changed.cells[0].source
+    nbformat.write(changed, sol / "a.ipynb")
+    assert exercise_status(sol, exe)[exe / "a.ipynb"] == "out of date"
+    assert generate_exercises(sol, exe) == [exe / "a.ipynb"]
+    assert "# a new first line" in (exe / "a.ipynb").read_text()
+
+
+def test_students_work_in_their_own_copies(tmp_path):
+    from lgp_minimal.exercise_generation import start_exercise
+    sol, exe, work = tmp_path / "solutions", tmp_path / "exercises", tmp_path / "work"
+    sol.mkdir()
+    nbformat.write(_solution_nb(), sol / "03_3_gp.ipynb")
+    generate_exercises(sol, exe)
+    copy = start_exercise("03_3", exe, work)
+    assert copy == work / "03_3_gp.ipynb" and copy.read_text() == (exe / "03_3_gp.ipynb").read_text()
+    copy.write_text(copy.read_text().replace("# YOUR CODE HERE", "x = 42"))
+    with pytest.raises(FileExistsError, match="your work so far"):
+        start_exercise("03_3", exe, work)
+    assert "x = 42" in copy.read_text()
+    with pytest.raises(ValueError, match="no exercise matches"):
+        start_exercise("09_9", exe, work)
 
 
 # ----- checkers --------------------------------------------------------------------------------
@@ -276,3 +312,141 @@ def test_planning_checkers_accept_the_library_and_explain_mistakes():
         check_mpc_loop(lambda e, p, s: loop(e, p, min(s, 6), replan=False))
     with pytest.raises(AssertionError, match="last action"):
         check_mpc_loop(lambda e, p, s: loop(e, p, s, which=-1))
+
+
+def test_an_answer_that_changes_its_inputs_cannot_pass():
+    """Centring y in place used to pass check_mll (the reference was computed afterwards on the same
+    tensor); now the reference comes from untouched data and the mutation is named."""
+    def centring_mll(x, y, l, s, noise):
+        y -= y.mean()
+        return good_mll(x, y, l, s, noise)
+
+    with pytest.raises(AssertionError, match="changes its input `y` in place"):
+        check_mll(centring_mll)
+
+    def scaling_posterior(x, y, xs, l, s, noise):
+        xs *= 1.0                                      # harmless, but writes into the caller's tensor
+        x[0] = x[0] + 1.0
+        return good_posterior(x, y, xs, l, s, noise)
+
+    with pytest.raises(AssertionError, match="changes its input `x` in place"):
+        check_posterior(scaling_posterior)
+
+
+def test_classic_slips_are_named_and_the_worst_entry_reported():
+    from lgp_minimal.exercises import check_cem_refit
+    from lgp_minimal.planning import cem_refit
+
+    def mll_without_noise(x, y, l, s, noise):
+        return good_mll(x, y, l, s, 1e-12 * torch.ones_like(torch.as_tensor(noise)))
+
+    with pytest.raises(AssertionError, match="noise sigma_n\\^2 is left out of K_y"):
+        check_mll(mll_without_noise)
+    with pytest.raises(AssertionError, match="K - 1 elites"):
+        check_cem_refit(lambda a, r, K: cem_refit(a, r, K - 1))
+    with pytest.raises(AssertionError, match="K \\+ 1 elites"):
+        check_cem_refit(lambda a, r, K: cem_refit(a, r, K + 1))
+    with pytest.raises(AssertionError, match="the worst entry at index \\(3, ") as failure:
+        check_rbf(lambda x1, x2, l, s: good_rbf(x1, x2, l, s) + torch.tensor(  # largest error at row 3
+            [[0.0], [0.1], [0.0], [0.5]] + [[0.0]] * 20, dtype=torch.float64)[:len(x1)].expand(-1, len(x2))
+            if len(x1) > 3 else good_rbf(x1, x2, l, s))
+    assert "entries differ" in str(failure.value)
+
+
+def test_a_failed_check_shows_one_line_and_no_checker_code():
+    from lgp_minimal.exercise_compare import CheckFailed
+    from lgp_minimal.planning import cem_refit
+
+    with pytest.raises(CheckFailed) as failure:
+        from lgp_minimal.exercises import check_cem_refit
+        check_cem_refit(lambda a, r, K: cem_refit(a, -r, K))
+    shown = failure.value._render_traceback_()          # what Jupyter prints instead of a traceback
+    assert len(shown) == 1 and "lowest returns" in shown[0] and "topk" not in shown[0]
+
+
+def test_hints_come_in_two_levels():
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(
+        "def f(x):\n    ### BEGIN SOLUTION\n    # Hint: think of the shape.\n    # Hint 2: Eq. (3.3.11), then\n"
+        "    # Hint 2: torch.cholesky_solve.\n    return x\n    ### END SOLUTION")]
+    ex = make_exercise(nb)
+    assert "# Hint: think of the shape." in ex.cells[0].source and "Hint 2" not in ex.cells[0].source
+    assert ex.cells[1].cell_type == "markdown" and "<details><summary>A second hint</summary>" in ex.cells[1].source
+    assert "Eq. (3.3.11), then torch.cholesky_solve." in ex.cells[1].source and "return x" not in ex.cells[1].source
+
+
+def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
+    import numpy as np
+
+    from lgp_minimal.control import planned_return
+    from lgp_minimal.data import stack_frames
+    from lgp_minimal.dynamics import transitions
+    from lgp_minimal.exercises import (check_image_errors, check_latent_mpc_action, check_plan_error,
+                                       check_reconstruction_error, check_reward_data, check_set_evidence,
+                                       check_svr_regression, check_update_evidence)
+    from lgp_minimal.exercises_experiments import reference_plan_error
+    from lgp_minimal.metrics import svr_regression_error
+    from lgp_minimal.planning import cem
+
+    # 5.5: the metrics of Section 5.3
+    check_reconstruction_error(lambda r, o: float((r - o).pow(2).flatten(1).sum(-1).mean()))
+    with pytest.raises(AssertionError, match="per-pixel mean"):
+        check_reconstruction_error(lambda r, o: float((r - o).pow(2).mean()))
+    check_svr_regression(lambda z, s, zt, st: svr_regression_error(z, s, zt, st, max_train=None))
+
+    def unscaled(z, s, zt, st):
+        from sklearn.svm import SVR
+        pred = np.stack([SVR().fit(z, s[:, d]).predict(zt) for d in range(s.shape[1])], 1)
+        return float(np.sqrt(((pred - st) ** 2).mean()))
+
+    with pytest.raises(AssertionError, match="not standardised"):
+        check_svr_regression(unscaled)
+
+    # 5.7: evidence and image errors
+    check_set_evidence(lambda m, o, a, o2: m.gp_dynamics.set_data(m.encode(o), a, m.encode(o2)))
+    with pytest.raises(AssertionError, match="encodings of the next observations"):
+        check_set_evidence(lambda m, o, a, o2: m.gp_dynamics.set_data(m.encode(o2), a, m.encode(o2)))
+
+    def errors(model, obs0, actions, frames, channels=slice(0, 3)):
+        with torch.no_grad():
+            _, decoded = model.predict_observations(obs0, actions)
+        return (decoded[:, :, channels].permute(0, 1, 3, 4, 2) - frames).pow(2).flatten(2).sum(-1).mean(0)
+
+    check_image_errors(errors)
+    with pytest.raises(AssertionError, match="previous frame"):
+        check_image_errors(lambda *a: errors(*a, channels=slice(3, 6)))
+
+    # 5.8: the reward model's data and one MPC step
+    def data(model, rollouts, shift=0):
+        obs = torch.as_tensor(rollouts.observations)[:, shift:rollouts.observations.shape[1] - 1 + shift]
+        return (model.encode(obs.reshape(-1, *obs.shape[2:])), rollouts.actions.reshape(-1, 1),
+                rollouts.rewards.reshape(-1))
+
+    check_reward_data(data)
+    with pytest.raises(AssertionError, match="encodings of o_\\{t\\+1\\}"):
+        check_reward_data(lambda m, r: data(m, r, shift=1))
+
+    def action(model, reward, frames, H, I, J, K, seed, order=slice(None)):
+        obs = torch.from_numpy(stack_frames(frames[order][None].astype(np.float32) / 255.0)[0, -1:])
+        belief = model.encode(obs)[0].to(torch.float64)
+        return cem(lambda a: planned_return(model, reward, belief, a), H, 1, (-2.0, 2.0), I, J, K, seed=seed)[0]
+
+    check_latent_mpc_action(action)
+    with pytest.raises(AssertionError, match="wrong order"):
+        check_latent_mpc_action(lambda *a: action(*a, order=slice(None, None, -1)))
+
+    # 5.9: new evidence and the plan error
+    check_update_evidence(lambda m, r: m.set_data(*transitions(r.states, r.actions)))
+    with pytest.raises(AssertionError, match="added to the old ones"):
+        check_update_evidence(lambda m, r: m.extend_data(*transitions(r.states, r.actions)))
+    check_plan_error(reference_plan_error)
+    with pytest.raises(AssertionError, match="belief_\\{t\\+j\\}"):
+        check_plan_error(lambda p, b, k: float(np.mean([np.linalg.norm(p[t][j] - b[t + j])
+                                                        for t in range(len(p)) for j in range(k) if t + j < len(b)])))
+
+    def mutating(p, b, k):
+        b[:] = 0.0
+        return reference_plan_error(p, b, k)
+
+    with pytest.raises(AssertionError, match="changes its input `b` in place"):
+        check_plan_error(mutating)

@@ -47,7 +47,7 @@ def test_every_exercise_check_fails_before_it_is_solved(path):
         errors = [o for o in cell.get("outputs", []) if o.output_type == "error"]
         if i in checks:
             assert errors, f"check cell {i} of {path.name} passes without a solution (vacuous check)"
-            assert errors[0].ename in ("NotImplementedError", "AssertionError"), \
+            assert errors[0].ename in ("NotImplementedError", "AssertionError", "CheckFailed"), \
                 f"check cell {i} of {path.name} fails with {errors[0].ename}, not the exercise's error"
         else:
             assert not errors, f"cell {i} of {path.name} (not a check) fails: {errors[0].ename}"
