@@ -35,19 +35,30 @@ def test_exercises_are_generated_from_solutions():
     assert not stale, f"stale: {stale}; run python -m lgp_minimal exercises"
 
 
+@pytest.fixture(scope="module")
+def kernel():
+    """One kernel for all blank exercises (each starts with `%reset -f`): a kernel start and the
+    imports of torch and the library cost more than running a blank."""
+    from jupyter_client.manager import KernelManager
+    km = KernelManager(kernel_name="python3")
+    km.start_kernel(env=dict(os.environ, LGP_BUDGET="ci", MPLBACKEND="Agg"), cwd=str(ROOT / "exercises"))
+    yield km
+    km.shutdown_kernel(now=True)
+
+
 @pytest.mark.parametrize("path", EXERCISES, ids=lambda p: p.name)
-def test_every_exercise_check_fails_before_it_is_solved(path):
+def test_every_exercise_check_fails_before_it_is_solved(path, kernel):
     nb = nbformat.read(path, as_version=4)
+    nb.cells.insert(0, nbformat.v4.new_code_cell("%reset -f"))        # nothing left from another blank
     checks = [i for i, c in enumerate(nb.cells) if "check" in c.metadata.get("tags", [])]
     assert checks, f"{path.name} has no cell tagged 'check'"
-    env = dict(os.environ, LGP_BUDGET="ci", MPLBACKEND="Agg")
-    NotebookClient(nb, timeout=600, kernel_name="python3", allow_errors=True,
-                   resources={"metadata": {"path": str(path.parent)}}).execute(env=env)
+    NotebookClient(nb, km=kernel, timeout=600, allow_errors=True,
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
     for i, cell in enumerate(nb.cells):
         errors = [o for o in cell.get("outputs", []) if o.output_type == "error"]
         if i in checks:
-            assert errors, f"check cell {i} of {path.name} passes without a solution (vacuous check)"
+            assert errors, f"check cell {i - 1} of {path.name} passes without a solution (vacuous check)"
             assert errors[0].ename in ("NotImplementedError", "AssertionError", "CheckFailed"), \
-                f"check cell {i} of {path.name} fails with {errors[0].ename}, not the exercise's error"
+                f"check cell {i - 1} of {path.name} fails with {errors[0].ename}, not the exercise's error"
         else:
-            assert not errors, f"cell {i} of {path.name} (not a check) fails: {errors[0].ename}"
+            assert not errors, f"cell {i - 1} of {path.name} (not a check) fails: {errors[0].ename}"
