@@ -58,11 +58,12 @@ def slider_figure(draw, sliders: dict, columns: int = 3):
     return handle
 
 
-# the icons of matplotlib's animation buttons as characters, instead of a font from a CDN
-_ANIMATION_ICONS = {"fa fa-minus": "\u2212", "fa fa-plus": "+", "fa fa-fast-backward": "\u23ee",
-                    "fa fa-step-backward": "\u23f4\u2759", "fa fa-play fa-flip-horizontal": "\u25c0",
-                    "fa fa-pause": "\u23f8", "fa fa-play": "\u25b6", "fa fa-step-forward": "\u2759\u23f5",
-                    "fa fa-fast-forward": "\u23ed"}
+# the icons of matplotlib's animation buttons as characters (ASCII and two triangles, which every
+# font has), instead of an icon font from a CDN
+_ANIMATION_ICONS = {"fa fa-minus": "\u2212", "fa fa-plus": "+", "fa fa-fast-backward": "|\u25c0\u25c0",
+                    "fa fa-step-backward": "|\u25c0", "fa fa-play fa-flip-horizontal": "\u25c0",
+                    "fa fa-pause": "||", "fa fa-play": "\u25b6", "fa fa-step-forward": "\u25b6|",
+                    "fa fa-fast-forward": "\u25b6\u25b6|"}   # characters every font has
 
 
 def animation_html(anim) -> str:
