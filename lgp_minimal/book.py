@@ -24,13 +24,14 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import nbformat
 from tqdm import tqdm
 
 from .budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from .progress import PROGRESS_ENV_VAR
-from .results import RESULTS_ENV_VAR, load_results
+from .results import RESULTS_ENV_VAR, load_results, verdict
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
@@ -192,7 +193,10 @@ def clean_progress_text(nb: nbformat.NotebookNode) -> None:
 
 
 def _md(v) -> str:
-    return "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/")
+    """A value as the text of a Markdown table cell."""
+    if v is None:
+        return ""
+    return (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/").replace("\n", " ")
 
 
 def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, target: Path) -> dict:
@@ -207,22 +211,29 @@ def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, 
     return times
 
 
-def write_summary(results: list[dict], target: Path, chapter_times: dict | None = None) -> None:
-    """SUMMARY.md: every chapter's build (time, budget, status) and the total, then every recorded
-    row beside the thesis."""
-    lines = ["# Results summary", ""]
+def summary_tables(results: list[dict], chapter_times: dict | None = None,
+                   link: Callable[[str], str] = str) -> list[str]:
+    """Markdown lines: every chapter's build (time, budget, device, status, when) and the total,
+    then every recorded row beside the thesis with its verdict (``results.verdict``). ``link``
+    turns a chapter's name into what its cell shows (e.g. a link to its page)."""
+    lines = []
     if chapter_times:
         lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
-        lines += [f"| {name} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
-                  f"{t['built']} |" for name, t in chapter_times.items()]
+        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
+                  f"{t['built']} |" for name, t in sorted(chapter_times.items())]
         budgets = sorted({t["budget"] for t in chapter_times.values()})
         total = sum(t["seconds"] for t in chapter_times.values())
         lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
-    lines += ["| chapter | quantity | ours | thesis | budget | note |", "|---|---|---|---|---|---|"]
+    lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
-              f"{r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
+              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
+    return lines
+
+
+def write_summary(results: list[dict], target: Path, chapter_times: dict | None = None) -> None:
+    """SUMMARY.md: ``summary_tables``."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text("\n".join(lines) + "\n")
+    target.write_text("\n".join(["# Results summary", "", *summary_tables(results, chapter_times)]) + "\n")
 
 
 def build_book(budget_name: str | None = None, only: list[str] | None = None,

@@ -123,29 +123,35 @@ def _generated(src: Path) -> tuple[nbformat.NotebookNode, str]:
     return nb, nbformat.writes(nb) + "\n"
 
 
-def exercise_status(solutions_dir: Path, exercises_dir: Path) -> dict[Path, str]:
-    """Each exercise notebook's status (a key of ``STATUS_TEXT``)."""
+def _survey(solutions_dir: Path, exercises_dir: Path) -> dict[Path, tuple[str, str | None]]:
+    """Each exercise notebook's status (a key of ``STATUS_TEXT``) and the text of its blank as
+    generated now (None for an orphan)."""
     solutions_dir, exercises_dir = Path(solutions_dir), Path(exercises_dir)
     if not solutions_dir.is_dir():
         raise ValueError(f"solutions_dir {solutions_dir} is not a folder")
-    status = {}
+    survey = {}
     for src in sorted(solutions_dir.glob("*.ipynb")):
         target = exercises_dir / src.name
-        if not target.exists():
-            status[target] = "missing"
-            continue
         blank, text = _generated(src)
-        if target.read_text() == text:
-            status[target] = "up to date"
-            continue
-        current = nbformat.read(target, as_version=4)
-        recorded = current.metadata.get("lgp_exercise", {}).get("generated_sources")
-        untouched = sources_fingerprint(current) in (recorded, blank.metadata["lgp_exercise"]["generated_sources"])
-        status[target] = "out of date" if untouched else "edited"
+        if not target.exists():
+            state = "missing"
+        elif target.read_text() == text:
+            state = "up to date"
+        else:
+            current = nbformat.read(target, as_version=4)
+            recorded = current.metadata.get("lgp_exercise", {}).get("generated_sources")
+            untouched = sources_fingerprint(current) in (recorded, blank.metadata["lgp_exercise"]["generated_sources"])
+            state = "out of date" if untouched else "edited"
+        survey[target] = (state, text)
     if exercises_dir.is_dir():
         wanted = {src.name for src in solutions_dir.glob("*.ipynb")}
-        status.update({p: "orphaned" for p in sorted(exercises_dir.glob("*.ipynb")) if p.name not in wanted})
-    return status
+        survey.update({p: ("orphaned", None) for p in sorted(exercises_dir.glob("*.ipynb")) if p.name not in wanted})
+    return survey
+
+
+def exercise_status(solutions_dir: Path, exercises_dir: Path) -> dict[Path, str]:
+    """Each exercise notebook's status (a key of ``STATUS_TEXT``)."""
+    return {path: state for path, (state, _) in _survey(solutions_dir, exercises_dir).items()}
 
 
 def generate_exercises(solutions_dir: Path, exercises_dir: Path, check: bool = False,
@@ -156,20 +162,19 @@ def generate_exercises(solutions_dir: Path, exercises_dir: Path, check: bool = F
     unless ``force``; then it is first copied to ``exercises/.backup/NAME.<time>.ipynb``. Returns the
     files written (with ``check``: those missing, out of date, edited or orphaned).
     """
-    solutions_dir, exercises_dir = Path(solutions_dir), Path(exercises_dir)
-    status = exercise_status(solutions_dir, exercises_dir)
-    stale = [p for p, s in status.items() if s != "up to date"]
+    exercises_dir = Path(exercises_dir)
+    survey = _survey(solutions_dir, exercises_dir)
     if check:
-        return stale
+        return [p for p, (state, _) in survey.items() if state != "up to date"]
     written = []
-    for target, state in status.items():
+    for target, (state, text) in survey.items():
         if state in ("missing", "out of date") or (state == "edited" and force):
             if state == "edited":
                 backup = exercises_dir / ".backup" / f"{target.stem}.{time.strftime('%Y%m%d-%H%M%S')}.ipynb"
                 backup.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(target, backup)
             exercises_dir.mkdir(parents=True, exist_ok=True)
-            target.write_text(_generated(solutions_dir / target.name)[1])
+            target.write_text(text)
             written.append(target)
     return written
 

@@ -15,7 +15,7 @@ from .control import planned_return
 from .data import stack_frames
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .exercise_compare import DT, CheckFailed, _compare, call_student
-from .metrics import svr_regression_error
+from .metrics import plan_error, svr_regression_error
 from .nets import Decoder, Encoder, RewardMLP
 from .planning import cem
 
@@ -61,7 +61,7 @@ def check_svr_regression(student_regression: Callable, n_cases: int = 3, seed: i
         expected = svr_regression_error(z, s, zt, st, max_train=None)
         got = float(call_student(student_regression, z, s, zt, st))
         raw = np.stack([SVR().fit(z, s[:, d]).predict(zt) for d in range(S)], 1)
-        per_dim = np.sqrt(((svr_pred(z, s, zt) - st) ** 2).mean(0))
+        per_dim = svr_regression_error(z, s, zt, st, max_train=None, per_dimension=True)
         _compare("the regression error", torch.tensor(got, dtype=DT), torch.tensor(expected, dtype=DT),
                  f"N={N} train and M={M} test points, J={J} latent and S={S} state dimensions", rtol=1e-6,
                  diagnoses={"the latents are not standardised with the train statistics first (their "
@@ -69,15 +69,6 @@ def check_svr_regression(student_regression: Callable, n_cases: int = 3, seed: i
                             "the RMSEs of the dimensions are averaged instead of one RMSE over all "
                             "points and dimensions": torch.tensor(per_dim.mean(), dtype=DT)})
     print(f"check_svr_regression: correct on {n_cases} random cases")
-
-
-def svr_pred(z, s, zt) -> np.ndarray:
-    """The predictions of Section 5.3's read-out: RBF SVRs on latents standardised with the train
-    statistics, (M, S)."""
-    from sklearn.svm import SVR
-
-    mu, sd = z.mean(0), z.std(0) + 1e-12
-    return np.stack([SVR().fit((z - mu) / sd, s[:, d]).predict((zt - mu) / sd) for d in range(s.shape[1])], 1)
 
 
 # ----- Section 5.7: the latent model's evidence and its image errors -------------------------------
@@ -243,14 +234,6 @@ def check_update_evidence(student_update: Callable, seed: int = 26) -> None:
     print("check_update_evidence: new evidence, same hyperparameters")
 
 
-def reference_plan_error(plans: np.ndarray, beliefs: np.ndarray, k: int) -> float:
-    """Section 5.9's plan error: the mean over steps t and j < k of || plan_t[j] - belief_{t+j+1} ||,
-    where the episode continues that far."""
-    errs = [np.linalg.norm(plans[t][j] - beliefs[t + j + 1])
-            for t in range(len(plans)) for j in range(k) if t + j + 1 < len(beliefs)]
-    return float(np.mean(errs))
-
-
 def check_plan_error(student_plan_error: Callable, n_cases: int = 10, seed: int = 27) -> None:
     """Check ``student_plan_error(plans (T, H, S), beliefs (T, S), k) -> float``: how far the states a
     plan predicted for its first k steps are from the states then reached (Section 5.9)."""
@@ -259,7 +242,7 @@ def check_plan_error(student_plan_error: Callable, n_cases: int = 10, seed: int 
         T, H, S = int(rng.integers(4, 12)), 6, 3
         k = int(rng.integers(1, H))
         plans, beliefs = rng.normal(size=(T, H, S)), rng.normal(size=(T, S))
-        expected = reference_plan_error(plans, beliefs, k)
+        expected = plan_error(plans, beliefs, k)
         shifted = float(np.mean([np.linalg.norm(plans[t][j] - beliefs[t + j]) for t in range(T) for j in range(k)
                                  if t + j < T]))
         squared = float(np.mean([np.sum((plans[t][j] - beliefs[t + j + 1]) ** 2) for t in range(T)

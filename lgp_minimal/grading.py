@@ -52,30 +52,29 @@ def official_checks(solution: nbformat.NotebookNode) -> list[tuple[int, nbformat
 def with_official_checks(submission: nbformat.NotebookNode,
                          solution: nbformat.NotebookNode) -> nbformat.NotebookNode:
     """The submission with its check cells replaced by the solution's: every cell tagged ``check``
-    or standing where a check stood is dropped, and each official check is put back after the last
-    kept cell that came before it in the exercise (or, for a notebook without the cells' places,
+    or standing where a check stood is dropped, and each official check goes back before the first
+    kept cell that came after it in the exercise (or, for a notebook without the cells' places,
     where its k-th check cell was)."""
     checks = official_checks(solution)
-    check_places = {i for i, _ in checks}
     nb = copy.deepcopy(submission)
-    placed = any(CELL_KEY in c.get("metadata", {}) for c in nb.cells)
-    if placed:
-        kept = [c for c in nb.cells if not _is_check(c) and c.metadata.get(CELL_KEY) not in check_places]
-        cells = list(kept)
-        for k, (i, official) in reversed(list(enumerate(checks))):
-            before = [j for j, c in enumerate(cells) if c.metadata.get(CELL_KEY, -1) < i and c.metadata.get(CELL_KEY) is not None]
-            cells.insert(before[-1] + 1 if before else len(cells), _graded(official, k))
-    else:
-        cells, k = [], 0
+    pending = [(k, i, _graded(official, k)) for k, (i, official) in enumerate(checks)]
+    cells = []
+    if any(CELL_KEY in c.metadata for c in nb.cells):
+        places = {i for i, _ in checks}
         for c in nb.cells:
-            if _is_check(c):
-                if k < len(checks):
-                    cells.append(_graded(checks[k][1], k))
-                    k += 1
-            else:
+            place = c.metadata.get(CELL_KEY)
+            if _is_check(c) or place in places:
+                continue
+            while pending and place is not None and pending[0][1] < place:
+                cells.append(pending.pop(0)[2])
+            cells.append(c)
+    else:
+        for c in nb.cells:
+            if not _is_check(c):
                 cells.append(c)
-        cells += [_graded(official, j) for j, (_, official) in enumerate(checks) if j >= k]
-    nb.cells = cells
+            elif pending:
+                cells.append(pending.pop(0)[2])
+    nb.cells = cells + [cell for _, _, cell in pending]
     return nb
 
 
@@ -111,7 +110,8 @@ def _score(cell, ran_all: str | None) -> tuple[bool, str]:
         e = errors[0]
         if e.get("ename") == "KeyboardInterrupt":
             return False, "interrupted: ran past the time limit"
-        return False, f"{e.get('ename')}: {str(e.get('evalue', '')).strip().splitlines()[0][:300] if e.get('evalue') else ''}"
+        first = str(e.get("evalue") or "").strip().splitlines()
+        return False, f"{e.get('ename')}: {first[0][:300] if first else ''}"
     if cell.get("execution_count") is None:
         return False, f"did not run ({ran_all})" if ran_all else "did not run"
     return True, "passed"

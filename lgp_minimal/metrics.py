@@ -99,3 +99,12 @@ def multistep_errors(model, states, actions, horizon: int, render=None) -> dict[
         out["image_sse"] = sse.mean(0)
         out["image_rmse"] = np.sqrt(sse.mean(0) / f_pred[0].size)
     return out
+
+
+def plan_error(plans, beliefs, k: int = 5) -> float:
+    """How closely plans come true (Section 5.9): the mean over steps t and j < k of
+    || plans[t][j] - beliefs[t + j + 1] || (plans (T, H, S): the states each step's plan predicted for
+    the next H steps; beliefs (T, S): the states the agent was in), where the episode goes that far."""
+    errs = [np.linalg.norm(plans[t][j] - beliefs[t + j + 1])
+            for t in range(len(plans)) for j in range(k) if t + j + 1 < len(beliefs)]
+    return float(np.mean(errs))

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import nbformat
 
-from .book import chapter_title
-from .results import load_results, verdict
+from .book import chapter_title, summary_tables
+from .results import load_results
 
 PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
          ("Chapter 4: the method", ("04",)), ("Chapter 5: experiments", ("05",)),
@@ -93,31 +93,16 @@ def _prepare(nb: nbformat.NotebookNode, title: str) -> nbformat.NotebookNode:
 
 def results_markdown(results: list[dict], chapter_times: dict) -> str:
     """The Results page: the chapters' build status, then every recorded row with its verdict."""
+    tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)")
+    split = tables.index("") + 1 if chapter_times else 0
     lines = ["# Results beside the thesis", "",
              "Every number the chapters recorded in this build, beside the thesis's value where the "
              "thesis states one. **Verdict**: *reproduced* when within the tolerance given (relative "
              "to the thesis's value; 10 % unless the row says otherwise), *not reproduced* with the "
              "difference otherwise, *no thesis value* when the thesis reports none; numbers of the "
-             "`ci` budget are not compared.", "", "## The chapters of this build", "",
-             "| chapter | status | build time (min) | budget | device | built |", "|---|---|---|---|---|---|"]
-    for name, t in sorted(chapter_times.items()):
-        lines.append(f"| [{name}]({name}.ipynb) | {_cell(t['status'])} | {t['seconds'] / 60:.1f} | "
-                     f"{t['budget']} | {t['device']} | {t['built']} |")
-    lines += ["", "## The numbers", "",
-              "| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
-    for record in results:
-        for row in record["rows"]:
-            lines.append(f"| {record['chapter']} | {_cell(row['quantity'])} | {_cell(row['value'])} | "
-                         f"{_cell(row['thesis'])} | {verdict(row, record['budget'])} | {record['budget']} | "
-                         f"{_cell(row['note'])} |")
+             "`ci` budget are not compared.", "", "## The chapters of this build", "", *tables[:split],
+             "## The numbers", "", *tables[split:]]
     return "\n".join(lines) + "\n"
-
-
-def _cell(v) -> str:
-    if v is None:
-        return ""
-    text = f"{v:.4g}" if isinstance(v, float) else str(v)
-    return text.replace("|", "/").replace("\n", " ")
 
 
 def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:

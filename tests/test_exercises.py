@@ -384,7 +384,7 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
     from lgp_minimal.exercises import (check_image_errors, check_latent_mpc_action, check_plan_error,
                                        check_reconstruction_error, check_reward_data, check_set_evidence,
                                        check_svr_regression, check_update_evidence)
-    from lgp_minimal.exercises_experiments import reference_plan_error
+    from lgp_minimal.metrics import plan_error as reference_plan_error
     from lgp_minimal.metrics import svr_regression_error
     from lgp_minimal.planning import cem
 
