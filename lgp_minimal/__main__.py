@@ -16,6 +16,7 @@ from pathlib import Path
 from .book import REPO_ROOT, build_book
 from .budget import BUDGETS, get_device
 from .exercise_generation import generate_exercises
+from .files import NotWritableError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,8 +70,11 @@ def main(argv: list[str] | None = None) -> int:
             get_device(args.device)                 # refuse an unknown or absent device up front
         except ValueError as err:
             parser.error(str(err))
-        return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout,
-                          args.device)
+        try:
+            return build_book(args.budget, args.only, args.book_dir, args.build_dir, args.timeout,
+                              args.device)
+        except NotWritableError as err:
+            parser.error(str(err))
     if args.command == "models":
         return models_command(args, parser)
     if args.command == "grade":

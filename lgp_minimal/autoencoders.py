@@ -27,8 +27,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, tensor_fingerprint
-from .nets import Decoder, Encoder, check_observations
+from .checkpoint import checkpoint_path, cpu_state, load_checkpoint, save_checkpoint, tensor_fingerprint
+from .nets import Decoder, Encoder, as_observations, check_observations
 from .progress import tqdm
 
 
@@ -117,19 +117,19 @@ def in_batches(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
 def encode(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
     """Latent means of many observations (N, 6, 64, 64) -> (N, J) numpy, in batches, no grad."""
     model.eval()
-    return in_batches(model.encode, torch.as_tensor(obs), batch_size).numpy()
+    return in_batches(model.encode, as_observations(obs, "obs"), batch_size).numpy()
 
 
 def reconstruct(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
     """Reconstructions dec(mu(o)) of many observations, (N, 6, 64, 64) numpy."""
     model.eval()
-    return in_batches(model.reconstruct, torch.as_tensor(obs), batch_size).numpy()
+    return in_batches(model.reconstruct, as_observations(obs, "obs"), batch_size).numpy()
 
 
 def evaluate_loss(model: Autoencoder, obs, batch_size: int = 256, seed: int = 0) -> dict[str, float]:
     """Mean loss terms over ``obs`` with a fixed noise seed (comparable between epochs)."""
     model.eval()
-    obs = torch.as_tensor(obs)
+    obs = as_observations(obs, "obs")
     g = torch.Generator().manual_seed(seed)
     sums = {"loss": 0.0, "reconstruction": 0.0, "kl": 0.0}
     with torch.no_grad():
@@ -146,8 +146,8 @@ def _check_training_args(train_obs, val_obs, epochs, batch_size, lr):
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
     if not (np.isfinite(lr) and lr > 0):
         raise ValueError(f"lr must be a positive number, got {lr!r}")
-    train_obs = check_observations(torch.as_tensor(train_obs, dtype=torch.float32), "train_obs")
-    val_obs = check_observations(torch.as_tensor(val_obs, dtype=torch.float32), "val_obs")
+    train_obs = as_observations(train_obs, "train_obs")
+    val_obs = as_observations(val_obs, "val_obs")
     if len(train_obs) == 0 or len(val_obs) == 0:
         raise ValueError("train_obs and val_obs must each hold at least one observation")
     return train_obs, val_obs
@@ -193,7 +193,7 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
             "epoch_time_s")
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best_val_loss": float("inf"),
              "best_epoch": 0, "best_model": cpu_state(model), "snapshots": {}}
-    path = Path(checkpoint) if checkpoint is not None else None
+    path = checkpoint_path(checkpoint)
     settings = {} if path is None else checkpoint_settings(model, train_obs, val_obs, seed, batch_size, lr)
     if path is not None and path.exists():
         saved = load_checkpoint(path, settings)

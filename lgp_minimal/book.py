@@ -30,6 +30,7 @@ import nbformat
 from tqdm import tqdm
 
 from .budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
+from .files import ensure_writable
 from .progress import PROGRESS_ENV_VAR
 from .results import RESULTS_ENV_VAR, load_results, verdict
 
@@ -247,6 +248,8 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
     build_dir = Path(build_dir) if build_dir else REPO_ROOT / "build"
     chapters = select_chapters(book_dir, only)
     results_dir = build_dir / "results"
+    for folder in (build_dir / "notebooks", results_dir):
+        ensure_writable(folder, "the book's build", "pass --build-dir with a writable folder")
     runs = []
     print(f"Building {len(chapters)} chapter(s) at the {budget.name!r} budget, training on {device}, "
           f"into {build_dir}")

@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from .data import stack_frames
+from .linalg import all_finite
 from .nets import RewardMLP
 from .planning import cem, sigma_point_expectation
 from .progress import tqdm
@@ -94,8 +95,15 @@ def planned_return(model, reward, s0: torch.Tensor, actions: torch.Tensor,
     start = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
     with torch.no_grad():
         future = mean_propagation(model, start, actions, dtype=dtype)      # (J, H, S)
+        if not all_finite(future):
+            raise ValueError(f"the dynamics model {type(model).__name__} predicted NaN or inf "
+                             "states; planning cannot rank action sequences with it")
         states = torch.cat([start[:, None], future[:, :-1]], 1)             # s_0 .. s_{H-1}
-        return torch.as_tensor(reward(states, actions), dtype=torch.float64).sum(-1)
+        rewards = torch.as_tensor(reward(states, actions), dtype=torch.float64)  # (J, H)
+        if not all_finite(rewards):
+            raise ValueError(f"the reward {type(reward).__name__} returned NaN or inf for finite "
+                             "predicted states; planning cannot rank action sequences with it")
+        return rewards.sum(-1)
 
 
 def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
@@ -170,6 +178,10 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
             belief = model.encode(torch.from_numpy(obs))[0].to(torch.float64)
         else:
             belief = torch.as_tensor(base.observe(base.state), dtype=torch.float64)
+        if not all_finite(belief):
+            source = "the encoding of the last two frames" if latent else "the observed state"
+            raise ValueError(f"the belief at step {t} ({source}) is NaN or inf; the model cannot "
+                             "plan from it")
         if propagation == "mean":
             objective = lambda a: planned_return(model, reward, belief, a, dtype=dtype)
         else:

@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import warnings
 import zipfile
 from dataclasses import dataclass, field, replace
@@ -31,18 +30,21 @@ import gymnasium
 import numpy as np
 
 from . import envs
-from .files import atomic_write
+from .files import atomic_write, ensure_writable, env_path
 from .progress import tqdm
 
 DATA_VERSION = 1                 # bump when the generation changes, to invalidate caches
 CACHE_ENV_VAR = "LGP_CACHE"
 
 
+CACHE_FIX = f"set ${CACHE_ENV_VAR} to a writable folder (or pass cache=False to keep nothing)"
+
+
 def cache_dir() -> Path:
-    if os.environ.get(CACHE_ENV_VAR):
-        return Path(os.environ[CACHE_ENV_VAR])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "lgp"
+    """``$LGP_CACHE``, else ``$XDG_CACHE_HOME/lgp``, else ``~/.cache/lgp``: the data, the fitted
+    GPs and the checkpoints of the networks a reader trains."""
+    base = env_path("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return env_path(CACHE_ENV_VAR) or base / "lgp"
 
 
 def stack_frames(frames: np.ndarray) -> np.ndarray:
@@ -179,6 +181,8 @@ def collect_rollouts(env_id: str, n_rollouts: int, length: int, seed: int, actio
     path = cache_dir() / f"{env_id.split('/')[-1]}-{key}.npz"
     arrays = _read_cache(path) if cache and path.exists() else None
     if arrays is None:
+        if cache:
+            ensure_writable(path.parent, "the data cache", CACHE_FIX)
         arrays = _generate(env_id, n_rollouts, length, seed, action_repeat, start, progress, env_kwargs)
         if cache:
             buffer = io.BytesIO()

@@ -139,15 +139,16 @@ class GPDynamics(nn.Module):
         gradients; use ``predict`` for a differentiable prediction)."""
         gp = self._require_gp()
         with torch.no_grad():
-            states = torch.as_tensor(states, dtype=torch.float64)
-            actions = torch.as_tensor(actions, dtype=torch.float64, device=states.device)
-            x = torch.cat([states, actions], -1)
-            return gp.predict_mean(x, dtype=dtype)
+            return gp.predict_mean(self._inputs(states, actions), dtype=dtype)
 
     def one_step_rmse(self, states, actions, next_states) -> float:
         """Root mean squared error of the predicted mean over points and state dimensions."""
         target = torch.as_tensor(next_states, dtype=torch.float64)
-        return (self.predict_mean(states, actions) - target).square().mean().sqrt().item()
+        predicted = self.predict_mean(states, actions)                      # (B, S)
+        if target.shape != predicted.shape:
+            raise ValueError(f"next_states must be {tuple(predicted.shape)} like the predictions "
+                             f"for these states and actions, got shape {tuple(target.shape)}")
+        return (predicted - target).square().mean().sqrt().item()
 
 
 class LatentGPDynamics(nn.Module):

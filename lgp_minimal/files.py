@@ -2,7 +2,9 @@
 
 Caches, checkpoints and the store of trained models are written through :func:`atomic_write`, so an
 interrupted write never leaves half a file that a later run would read, and two processes filling
-the same entry (a book build beside the tests) never share a temporary file.
+the same entry (a book build beside the tests) never share a temporary file. A long run calls
+:func:`ensure_writable` before its work, so a read-only folder fails at once instead of after an
+hour of training; folders named by environment variables go through :func:`env_path`.
 """
 from __future__ import annotations
 
@@ -35,3 +37,29 @@ def file_sha256(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+class NotWritableError(PermissionError):
+    """A folder that a run must write to cannot be written."""
+
+
+def env_path(var: str) -> Path | None:
+    """The path in environment variable ``var`` with ``~`` and ``$VARS`` expanded, or None if
+    it is unset or empty (``LGP_CACHE='~/lgpcache'`` is the reader's home, not a folder named ~)."""
+    value = os.environ.get(var, "").strip()
+    return Path(os.path.expanduser(os.path.expandvars(value))) if value else None
+
+
+def ensure_writable(folder: str | Path, what: str, fix: str) -> Path:
+    """Create ``folder`` if needed and check that a file can be written in it, else raise
+    NotWritableError naming the folder, ``what`` was to be written there, and ``fix``."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".lgp-write-test.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise NotWritableError(f"cannot write {what} in {folder} ({err.strerror or err}); "
+                               f"{fix}") from err
+    return folder

@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from .kernels import log_rbf_features, rbf
-from .linalg import sample_mvn
+from .linalg import NotPositiveDefiniteError, all_finite, sample_mvn
 from .mll import ExactMLL, mll_forward
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
@@ -46,6 +46,10 @@ MEAN_BLOCK = 1024
 def inverse_softplus(x: torch.Tensor) -> torch.Tensor:
     """softplus^-1(x) = x + log(1 - exp(-x)), stable for small and large x > 0."""
     return x + torch.log(-torch.expm1(-x))
+
+
+class FitDivergedError(ValueError):
+    """``GP.fit`` made the hyperparameters worse or non-finite (usually: lr too large)."""
 
 
 class IdentityMean(nn.Module):
@@ -232,6 +236,22 @@ class GP(nn.Module):
             self._cache = (key, L, alpha)
         return self._cache[1], self._cache[2]
 
+    def _check_test_x(self, test_x, dtype) -> torch.Tensor:
+        """test_x as an (M, D) tensor of ``dtype``, else a ValueError saying what is wrong."""
+        x = torch.as_tensor(test_x)
+        D = self.train_x.shape[-1]
+        if x.dim() != 2 or x.shape[-1] != D:
+            hint = " (one input: x[None])" if x.dim() == 1 and x.shape[0] == D else ""
+            raise ValueError(f"test_x must be (M, {D}), the GP's D={D} input dimensions; got "
+                             f"shape {tuple(x.shape)}{hint}")
+        if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
+            raise ValueError(f"test_x must be a real tensor, got dtype {x.dtype}")
+        x = x.to(dtype=dtype, device=self.train_x.device)
+        if not all_finite(x):
+            raise ValueError("test_x contains NaN or inf (in planning: a diverged rollout or a "
+                             "NaN action)")
+        return x
+
     def predict(self, test_x, full_cov: bool = False, noise: bool = False):
         """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function.
 
@@ -240,10 +260,7 @@ class GP(nn.Module):
             covariance (E, M, M). ``noise=True`` adds sigma_n^2 (the predictive of y).
             The diagonal case never forms an M x M matrix.
         """
-        x_star = _as_data("test_x", test_x, self.train_x.dtype, self.train_x.device, ndim=2)
-        if x_star.shape[-1] != self.train_x.shape[-1]:
-            raise ValueError(f"test_x has D={x_star.shape[-1]} but the GP was trained on "
-                             f"D={self.train_x.shape[-1]} input dimensions")
+        x_star = self._check_test_x(test_x, self.train_x.dtype)
         L, alpha = self._factor()
         lengthscale, outputscale = self.lengthscale, self.outputscale
         Ks = rbf(self.train_x, x_star, lengthscale, outputscale)           # (E, N, M) K_*
@@ -267,13 +284,14 @@ class GP(nn.Module):
 
         Caches the scaled training inputs and alpha = Ky^-1 (y - mu) (in ``dtype``, default the
         GP's) and evaluates K_*^T alpha per output GP as one matmul, one exp and one matrix-vector
-        product (per block of ``MEAN_BLOCK`` test points when there are more), without the checks
-        of ``predict``.
+        product (per block of ``MEAN_BLOCK`` test points when there are more); the input is checked
+        as in ``predict`` (shape, finite) at the cost of one sum.
         Without gradients only; with them it falls back to ``predict``.
         """
-        if self._needs_graph() or test_x.requires_grad:
+        if self._needs_graph() or (torch.is_tensor(test_x) and test_x.requires_grad):
             return self.predict(test_x)[0]
         dtype = dtype or self.train_x.dtype
+        x = self._check_test_x(test_x, dtype)
         key = (self._cache_key(), dtype)
         if self._mean_cache is None or self._mean_cache[0] != key:
             _, alpha = self._factor()
@@ -283,7 +301,6 @@ class GP(nn.Module):
                                 alpha.to(dtype).unsqueeze(-1))
         _, train_features, alpha = self._mean_cache
         with torch.no_grad():
-            x = test_x.to(dtype)
             query = log_rbf_features(x, self.lengthscale.to(dtype))              # (E, M, D + 2)
             E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
             mean = query.new_empty(E, M)
@@ -327,22 +344,29 @@ class GP(nn.Module):
             ``lengthscale`` (T, E, D), ``outputscale`` (T, E), ``noise`` (T, E) (numpy arrays),
             and the final values as the last row.
         """
-        if iterations < 1 or lr <= 0:
-            raise ValueError(f"need iterations >= 1 and lr > 0, got {iterations}, {lr}")
+        if not (isinstance(iterations, int) and iterations >= 1) or not (np.isfinite(lr) and lr > 0):
+            raise ValueError(f"need an integer iterations >= 1 and a finite lr > 0, got "
+                             f"{iterations!r}, {lr!r}")
         N = self.train_x.shape[0]
+        before = {k: v.detach().clone() for k, v in self.state_dict().items()}
         optimizer = torch.optim.Adam(self.parameters(), lr=lr)
         rows = {k: [] for k in ("mll", "loss", "lengthscale", "outputscale", "noise")}
         bar = tqdm(range(iterations + 1), desc="GP fit", disable=not progress, leave=False)
         for it in bar:
-            mll = self.log_marginal_likelihood()                          # (E,)
-            log_prior = mll.new_zeros(())
-            if outputscale_prior is not None:
-                log_prior = log_prior + gamma_log_prob(self.outputscale, *outputscale_prior).sum()
-            if lengthscale_prior is not None:
-                log_prior = log_prior + gamma_log_prob(self.lengthscale, *lengthscale_prior).sum()
-            loss = -(mll.sum() + log_prior) / N
-            if snr_penalty:
-                loss = loss + _snr_penalty(self.outputscale, self.noise).sum()
+            try:
+                loss, mll = self._fit_loss(outputscale_prior, lengthscale_prior, snr_penalty)
+            except NotPositiveDefiniteError as err:
+                if it == 0:
+                    raise
+                raise NotPositiveDefiniteError(f"{err} (GP.fit at iteration {it} with lr={lr:g}: "
+                                               "a smaller lr, a higher noise_bound or float64 may "
+                                               "help)") from err
+            except ValueError as err:            # e.g. a hyperparameter that became NaN
+                if it == 0:
+                    raise
+                self._diverged(before, lr, f"{err} at iteration {it}")
+            if not bool(torch.isfinite(loss)):
+                self._diverged(before, lr, f"the loss is {loss.item()} at iteration {it}")
             for key, value in (("mll", mll), ("loss", loss), ("lengthscale", self.lengthscale),
                                ("outputscale", self.outputscale), ("noise", self.noise)):
                 rows[key].append(value.detach().cpu().numpy().copy())
@@ -356,4 +380,27 @@ class GP(nn.Module):
             loss.backward()
             optimizer.step()
             bar.set_postfix(mll_per_point=f"{mll.sum().item() / N:.3f}")
+        start, end = float(rows["loss"][0]), float(rows["loss"][-1])
+        if end > start + 1e-3 * max(1.0, abs(start)):
+            self._diverged(before, lr, f"the loss rose from {start:.4g} to {end:.4g} over {iterations} "
+                                       "iterations")
         return {k: np.stack(v) for k, v in rows.items()}
+
+    def _fit_loss(self, outputscale_prior, lengthscale_prior, snr_penalty):
+        """The loss that ``fit`` minimises, and the MLL of each GP (E,)."""
+        mll = self.log_marginal_likelihood()                              # (E,)
+        log_prior = mll.new_zeros(())
+        if outputscale_prior is not None:
+            log_prior = log_prior + gamma_log_prob(self.outputscale, *outputscale_prior).sum()
+        if lengthscale_prior is not None:
+            log_prior = log_prior + gamma_log_prob(self.lengthscale, *lengthscale_prior).sum()
+        loss = -(mll.sum() + log_prior) / self.train_x.shape[0]
+        if snr_penalty:
+            loss = loss + _snr_penalty(self.outputscale, self.noise).sum()
+        return loss, mll
+
+    def _diverged(self, before: dict, lr: float, reason: str):
+        self.load_state_dict(before)
+        raise FitDivergedError(f"GP.fit diverged with lr={lr:g} ({reason}); the hyperparameters "
+                               "are back at their values before the fit. Use a smaller lr "
+                               "(Section 5.6 uses 0.1)")

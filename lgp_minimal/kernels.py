@@ -32,7 +32,8 @@ def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
     k(x_i, x_j) = sigma_f^2 exp(-1/2 (x_i - x_j)^T Lambda^-2 (x_i - x_j)),  Lambda = diag(l).
 
     Args:
-        x1: (..., N, D) inputs.
+        x1: (..., N, D) inputs (integers are cast to the lengthscale's float dtype, or the
+            default one).
         x2: (..., M, D) inputs (pass the same tensor as ``x1`` for K(X) = K(X, X)).
         lengthscale: (..., D) positive lengthscales l_i (a float or (D,) broadcasts).
         outputscale: (...) positive signal variance sigma_f^2 (a float broadcasts).
@@ -40,6 +41,12 @@ def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
         K: (..., N, M).
     """
     x1 = torch.as_tensor(x1)
+    if not torch.is_floating_point(x1):
+        # integer inputs (torch.arange) would truncate the hyperparameters cast to their dtype
+        same_input = x2 is x1
+        hyper = lengthscale if torch.is_tensor(lengthscale) and lengthscale.is_floating_point() else None
+        x1 = x1.to(hyper.dtype if hyper is not None else torch.get_default_dtype())
+        x2 = x1 if same_input else x2
     x2 = x1 if x2 is x1 else torch.as_tensor(x2, dtype=x1.dtype, device=x1.device)
     lengthscale = torch.as_tensor(lengthscale, dtype=x1.dtype, device=x1.device)
     outputscale = torch.as_tensor(outputscale, dtype=x1.dtype, device=x1.device)

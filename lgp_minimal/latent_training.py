@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
+from .checkpoint import checkpoint_path, cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
 from .data import Rollouts, collect_rollouts, rollouts_fingerprint
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
 from .nets import Decoder, Encoder
@@ -233,7 +233,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best": float("inf"), "best_epoch": 0,
              "best_model": cpu_state(model)}
     settings = checkpoint_settings(env_id, train, val, config, init_from)
-    path = Path(checkpoint) if checkpoint is not None else None
+    path = checkpoint_path(checkpoint)
     if path is not None and path.exists():
         saved = load_checkpoint(path, settings)
         model.load_state_dict(saved["model"])

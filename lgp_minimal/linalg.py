@@ -15,6 +15,17 @@ from typing import Sequence
 import torch
 
 
+def all_finite(t: torch.Tensor) -> bool:
+    """Whether every element of ``t`` is finite, in one summing pass where that decides it.
+
+    A finite sum proves every element finite (a NaN or an inf anywhere makes the sum NaN or inf);
+    only a sum that is not finite (a bad element, or finite values that overflow) needs the exact
+    element-wise test. A sum reads ``t`` once and builds no boolean tensor of its size, so the
+    networks' check of every batch and the planners' check of their test points cost little.
+    """
+    return bool(torch.isfinite(t.sum())) or bool(torch.isfinite(t).all())
+
+
 class NotPositiveDefiniteError(ValueError):
     """A matrix stayed indefinite after the bounded jitter escalation."""
 
@@ -91,3 +102,32 @@ def sample_mvn(mean: torch.Tensor, cov: torch.Tensor, n_samples: int, *,
     eps = torch.randn((n_samples, *mean.shape), generator=generator, dtype=mean.dtype,
                       device=mean.device)                                  # (S, ..., M)
     return mean + (L @ eps.unsqueeze(-1)).squeeze(-1)                     # (S, ..., M)
+
+
+def check_covariance(cov: torch.Tensor, name: str = "cov", rtol: float = 1e-6) -> None:
+    """Raise ValueError naming ``name`` unless every (..., D, D) matrix in ``cov`` is finite,
+    symmetric and positive semi-definite, each up to ``rtol`` times its largest absolute entry
+    (at least 10^4 machine epsilons, so float32 rounding in a propagated covariance passes).
+
+    Moment matching and the expected reward read only the lower triangle of a covariance and take
+    determinants of ``Sigma + Lambda``; an indefinite or asymmetric input would give a plausible
+    mean and variance, or a NaN, instead of an error. Batched ``eigvalsh`` of the small D x D
+    matrices costs microseconds per input.
+    """
+    cov = cov.detach()
+    if not bool(torch.isfinite(cov).all()):
+        raise ValueError(f"{name} contains NaN or inf")
+    scale = cov.abs().amax(dim=(-2, -1)).clamp_min(torch.finfo(cov.dtype).tiny)        # (...)
+    tol = max(rtol, 1e4 * torch.finfo(cov.dtype).eps)
+    asym = (cov - cov.mT).abs().amax(dim=(-2, -1)) / scale
+    if bool((asym > tol).any()):
+        i = int(asym.reshape(-1).argmax())
+        raise ValueError(f"{name} must be symmetric; entry {i} of the batch differs from its "
+                         f"transpose by {asym.reshape(-1)[i].item():.2g} relative to its largest "
+                         f"entry (pass 0.5 * (cov + cov.mT) if the asymmetry is rounding)")
+    smallest = torch.linalg.eigvalsh(cov).amin(-1)                                     # (...)
+    if bool((smallest < -tol * scale).any()):
+        i = int((smallest / scale).reshape(-1).argmin())
+        raise ValueError(f"{name} must be positive semi-definite; entry {i} of the batch has the "
+                         f"eigenvalue {smallest.reshape(-1)[i].item():.3g} (a variance cannot be "
+                         f"negative)")

@@ -29,6 +29,7 @@ from __future__ import annotations
 import torch
 
 from .gp import GP, IdentityMean
+from .linalg import check_covariance
 
 
 def _cached_terms(gp: GP):
@@ -69,8 +70,9 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
     if mean.dim() != 2 or mean.shape[1] != D or cov.shape != (mean.shape[0], D, D):
         raise ValueError(f"mean must be (B, {D}) and cov (B, {D}, {D}); got {tuple(mean.shape)} "
                          f"and {tuple(cov.shape)}")
-    if not (torch.isfinite(mean).all() and torch.isfinite(cov).all()):
-        raise ValueError("mean and cov must be finite")
+    if not bool(torch.isfinite(mean).all()):
+        raise ValueError("mean contains NaN or inf")
+    check_covariance(cov, "cov (the input covariance)")
     chunk = chunk or max(1, BLOCK_ELEMENTS // (N * N))
     beta, W = _cached_terms(gp)
     with torch.no_grad():

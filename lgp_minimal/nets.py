@@ -17,6 +17,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .linalg import all_finite
+
 IMAGE_SHAPE = (6, 64, 64)
 
 
@@ -34,16 +36,21 @@ def check_observations(obs: torch.Tensor, name: str = "observations") -> torch.T
     return obs
 
 
-def all_finite(t: torch.Tensor) -> bool:
-    """Whether every element of ``t`` is finite, in one summing pass where that decides it.
+def as_observations(obs, name: str = "observations") -> torch.Tensor:
+    """``obs`` checked as pixels in [0, 1] and returned as float32 (B, 6, 64, 64), for the public
+    entry points that take many observations at once (training, encoding, reconstructing).
 
-    A finite sum proves every element finite (a NaN or an inf anywhere makes the sum NaN or inf);
-    only a sum that is not finite (a bad element, or finite values that overflow) needs the exact
-    element-wise test. On a batch of 256 observations the sum is about 20 times faster than
-    ``torch.isfinite(t).all()``; it makes a joint-training epoch at ``cpu`` about 16 % shorter
-    (median 3.08 s against 3.66 s on 2 cores), with bit-identical models.
+    Unlike :func:`check_observations` (run on every batch inside the networks) it also tests the
+    range: the binary cross-entropy of Eq. (5.5.1) needs targets in [0, 1], and raw 0..255 floats
+    or standardised (negative) pixels would train without complaint to meaningless losses.
     """
-    return bool(torch.isfinite(t.sum())) or bool(torch.isfinite(t).all())
+    obs = check_observations(torch.as_tensor(obs), name)                  # uint8 refused here
+    lo, hi = torch.aminmax(obs)
+    if lo < 0 or hi > 1:
+        hint = "divide 0..255 frames by 255" if hi > 1 else "undo the standardisation"
+        raise ValueError(f"{name} must be pixels in [0, 1], got values from {lo.item():.4g} to "
+                         f"{hi.item():.4g}; {hint} (Rollouts.observation_batch returns them so)")
+    return obs.to(torch.float32)
 
 
 def _check_sizes(latent_dim, width):

@@ -17,6 +17,8 @@ from typing import Callable
 
 import torch
 
+from .linalg import all_finite, check_covariance
+
 
 def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_dim: int,
         action_bounds: tuple[float, float], iterations: int, candidates: int, elites: int,
@@ -58,6 +60,12 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_
         returns = torch.as_tensor(objective(actions), dtype=torch.float64)  # line 4, (J,)
         if returns.shape != (candidates,):
             raise ValueError(f"objective must return ({candidates},) returns, got {tuple(returns.shape)}")
+        if not all_finite(returns):
+            bad = int((~torch.isfinite(returns)).sum())
+            raise ValueError(f"the objective returned NaN or inf for {bad} of {candidates} "
+                             f"candidates (first: {returns[~torch.isfinite(returns)][0].item()}); "
+                             "CEM cannot rank them. Check the model's predictions and the reward "
+                             "for these actions")
         best = _elite_indices(returns, elites)                              # line 5
         mean, std = _refit(actions[best])                                   # lines 6-7
         if history is not None:
@@ -90,6 +98,10 @@ def expected_saturating_reward(mean: torch.Tensor, cov: torch.Tensor, target: to
     positive semi-definite; equals the reward at the mean when cov = 0.
     """
     S = mean.shape[-1]
+    if cov.shape != (*mean.shape, S):
+        raise ValueError(f"cov must be {(*mean.shape, S)} for mean {tuple(mean.shape)}, got {tuple(cov.shape)}")
+    check_covariance(cov, "cov (the state covariance)")
+    check_covariance(torch.as_tensor(weight, dtype=mean.dtype), "weight (W of the reward)")
     eye = torch.eye(S, dtype=mean.dtype)
     A = eye + cov @ weight                                                  # (..., S, S)
     d = (mean - target).unsqueeze(-1)                                       # (..., S, 1)
@@ -109,6 +121,7 @@ def sigma_point_expectation(fn, mean: torch.Tensor, cov: torch.Tensor) -> torch.
     S = mean.shape[-1]
     if cov.shape != (*mean.shape, S):
         raise ValueError(f"cov must be {(*mean.shape, S)} for mean {tuple(mean.shape)}, got {tuple(cov.shape)}")
+    check_covariance(cov, "cov (the state covariance)")
     evals, evecs = torch.linalg.eigh(cov)
     root = evecs * evals.clamp(min=0.0).sqrt().unsqueeze(-2)               # (..., S, S), columns
     offsets = (S ** 0.5) * root.movedim(-1, 0)                              # (S, ..., S)

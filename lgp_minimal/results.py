@@ -12,17 +12,18 @@ write the same records, with the code version, machine and duration, into ``expe
 from __future__ import annotations
 
 import json
-import os
 import time
+import warnings
 from pathlib import Path
+
+from .files import atomic_write, env_path
 
 RESULTS_ENV_VAR = "LGP_RESULTS_DIR"
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments" / "results"
 
 
 def default_results_dir() -> Path:
-    env = os.environ.get(RESULTS_ENV_VAR)
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "results"
+    return env_path(RESULTS_ENV_VAR) or Path(__file__).resolve().parents[1] / "results"
 
 
 def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_time_s: float,
@@ -40,13 +41,12 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
                       "thesis": _plain(row.get("thesis")), "note": str(row.get("note", "")),
                       **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {})})
     folder = Path(results_dir) if results_dir is not None else default_results_dir()
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{chapter}.json"
-    path.write_text(json.dumps({"chapter": chapter, "budget": budget, "seed": seed,
+    atomic_write(path, json.dumps({"chapter": chapter, "budget": budget, "seed": seed,
                                 "wall_time_s": round(float(wall_time_s), 2),
                                 "written": time.strftime("%Y-%m-%d %H:%M:%S"),
                                 **({"provenance": provenance} if provenance else {}),
-                                "rows": clean}, indent=1))
+                                "rows": clean}, indent=1).encode())
     return path
 
 
@@ -82,16 +82,41 @@ def verdict(row: dict, budget: str) -> str:
     return f"not reproduced ({off:+.0%})"
 
 
+class DamagedRecordError(ValueError):
+    """A results file that is not a record (truncated, edited, or not JSON)."""
+
+
+def read_record(path: Path) -> dict:
+    """One record; a damaged file raises DamagedRecordError naming it and how to rewrite it."""
+    try:
+        record = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise DamagedRecordError(f"the results file {path} is damaged ({err}); delete it and run "
+                                 "its chapter or experiment again") from err
+    if not (isinstance(record, dict) and isinstance(record.get("rows"), list)):
+        raise DamagedRecordError(f"the results file {path} is not a record (no 'rows' list); "
+                                 "delete it and run its chapter or experiment again")
+    return record
+
+
 def load_results(results_dir: Path) -> list[dict]:
-    """All records in ``results_dir``, sorted by chapter."""
+    """All records in ``results_dir``, sorted by chapter. A damaged file is left out with a
+    warning naming it, so one bad file does not stop a whole book's summary."""
     folder = Path(results_dir)
-    return [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))] if folder.is_dir() else []
+    records = []
+    for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+        try:
+            records.append(read_record(path))
+        except DamagedRecordError as err:
+            warnings.warn(str(err), RuntimeWarning, stacklevel=2)
+    return records
 
 
 def load_record(name: str, results_dir: Path | None = None) -> dict | None:
-    """The record ``<results_dir>/<name>.json`` (default: ``EXPERIMENTS_DIR``), or None."""
+    """The record ``<results_dir>/<name>.json`` (default: ``EXPERIMENTS_DIR``), or None if it
+    does not exist; DamagedRecordError if it is damaged."""
     path = Path(results_dir if results_dir is not None else EXPERIMENTS_DIR) / f"{name}.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_record(path) if path.is_file() else None
 
 
 def experiment_markdown(name: str, results_dir: Path | None = None) -> str:

@@ -20,13 +20,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from pathlib import Path
 
 import torch
 
 from .checkpoint import read_torch_file
-from .files import atomic_write, file_sha256
+from .files import atomic_write, env_path, file_sha256
 
 STORE_ENV_VAR = "LGP_STORE"
 FORMAT = 1                         # of the stored files; bump when their layout changes
@@ -41,8 +40,7 @@ class StoreError(ValueError):
 
 def store_dir() -> Path:
     """``$LGP_STORE`` or ``models/`` beside the package (the repository's store)."""
-    env = os.environ.get(STORE_ENV_VAR, "").strip()
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "models"
+    return env_path(STORE_ENV_VAR) or Path(__file__).resolve().parents[1] / "models"
 
 
 def canonical_json(config) -> str:

@@ -29,8 +29,10 @@ import torch
 from . import store
 from .autoencoders import Autoencoder, train_autoencoder
 from .budget import Budget
-from .data import cache_dir
+from .checkpoint import read_checkpoint
+from .data import CACHE_FIX, cache_dir
 from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .files import ensure_writable
 from .latent_training import new_latent_model, train_joint, train_separate
 from .recipes import (GP_FIT, NETWORK_KINDS, STORED_BUDGET, Recipe, RepresentationData, book_recipes,
                       rollouts, training_config)
@@ -90,6 +92,7 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
             payload, entry = found
             model, history = from_payload(recipe, payload, device, progress, use_store)
             return Obtained(recipe, model, history, "cache", entry["trained"]["seconds"], machine())
+        ensure_writable(folder, f"the fit of {recipe.name}", CACHE_FIX)
         model, history, seconds = train(recipe, None, device, progress, checkpoints, use_store)
         store.save(to_payload(recipe, model, history), _entry(recipe, history, "", seconds, "cpu"), folder)
         return Obtained(recipe, model, history, "trained", seconds, machine())
@@ -103,8 +106,8 @@ def _finished(path: Path, recipe: Recipe) -> bool:
     if not path.exists():
         return False
     try:
-        return torch.load(path, weights_only=False, map_location="cpu").get("epoch") == recipe.config["epochs"]
-    except Exception:           # a damaged checkpoint: train() names it
+        return read_checkpoint(path).get("epoch") == recipe.config["epochs"]
+    except ValueError:          # a damaged checkpoint: train() names it
         return False
 
 

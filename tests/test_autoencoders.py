@@ -41,7 +41,8 @@ def test_the_thesis_width_has_the_world_models_bottleneck():
 
 
 def test_finite_check_finds_one_bad_value_and_accepts_an_overflowing_sum():
-    from lgp_minimal.nets import all_finite, check_observations
+    from lgp_minimal.linalg import all_finite
+    from lgp_minimal.nets import check_observations
     obs = torch.rand(3, 6, 64, 64)
     assert all_finite(obs)
     for bad in (float("nan"), float("inf"), -float("inf")):

@@ -11,6 +11,7 @@ import torch
 
 from lgp_minimal import get_device
 from lgp_minimal.autoencoders import Autoencoder, reparametrize, train_autoencoder
+from lgp_minimal.checkpoint import read_checkpoint
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.latent_training import JointConfig, train_joint
 
@@ -86,7 +87,7 @@ def test_training_on_the_cpu_device_is_the_default(observations, sequences, tmp_
              for d in (None, "cpu")]
     for k, v in joint[0].state_dict().items():
         assert torch.equal(v, joint[1].state_dict()[k]), k
-    saved = torch.load(tmp_path / "ae-cpu.pt", weights_only=False)
+    saved = read_checkpoint(tmp_path / "ae-cpu.pt")
     assert _devices(saved["model"].values()) == _devices(saved["best_model"].values()) == {"cpu"}
 
 

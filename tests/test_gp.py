@@ -223,10 +223,15 @@ def test_noise_free_posterior_interpolates():
     (lambda x, y: GP(x, y, noise=1e-6), "noise must be above the noise lower bound"),
     (lambda x, y: GP(x, y, lengthscale=torch.ones(3, 2)), "lengthscale must broadcast"),
     (lambda x, y: GP(x, y, noise_bound=-1.0), "noise_bound"),
-    (lambda x, y: GP(x, y).predict(torch.zeros(3, 5)), "test_x has D=5"),
-    (lambda x, y: GP(x, y).predict(torch.zeros(3)), "test_x must have 2 dimensions"),
+    (lambda x, y: GP(x, y).predict(torch.zeros(3, 5)), r"test_x must be \(M, 2\).*got shape \(3, 5\)"),
+    (lambda x, y: GP(x, y).predict(torch.zeros(3)), r"test_x must be \(M, 2\)"),
+    (lambda x, y: GP(x, y).predict(torch.zeros(2)), r"one input: x\[None\]"),
+    (lambda x, y: GP(x, y).predict_mean(torch.zeros(3, 5)), r"test_x must be \(M, 2\)"),
+    (lambda x, y: GP(x, y).predict_mean(torch.full((3, 2), float("nan"))), "test_x contains NaN"),
+    (lambda x, y: GP(x, y).predict_mean(torch.zeros(2)), r"x\[None\]"),
     (lambda x, y: GP(x, y).set_data(x[:, :1], y), "keep D=2"),
     (lambda x, y: GP(x, y).fit(0), "iterations >= 1"),
+    (lambda x, y: GP(x, y).fit(3, lr=float("nan")), "finite lr > 0"),
 ])
 def test_bad_input_names_the_argument(make, match):
     x = torch.randn(10, 2, dtype=DT)

@@ -125,7 +125,7 @@ def test_bad_input():
     gp = random_gp(0)
     with pytest.raises(ValueError, match=r"mean must be \(B, 3\)"):
         moment_matching(gp, torch.zeros(2, 4, dtype=DT), torch.zeros(2, 4, 4, dtype=DT))
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match="mean contains NaN"):
         moment_matching(gp, torch.full((1, 3), float("nan"), dtype=DT), torch.zeros(1, 3, 3, dtype=DT))
     with pytest.raises(NotImplementedError, match="IdentityMean"):
         moment_matching(GP(torch.zeros(3, 1), torch.zeros(3), mean=lambda x: x), torch.zeros(1, 1),
