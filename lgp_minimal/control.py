@@ -113,11 +113,10 @@ def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
     first two moments, and each step's reward is averaged over the belief with sigma points
     (``planning.sigma_point_expectation``), so any reward (true or learned) can be used."""
     J, H, _ = actions.shape
-    gp_model = getattr(model, "gp_dynamics", model)                         # latent or physical
     mean0 = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
     P0 = torch.as_tensor(cov0, dtype=torch.float64).expand(J, -1, -1)
     with torch.no_grad():
-        means, covs = moment_matching_propagation(gp_model, mean0, P0, actions)
+        means, covs = moment_matching_propagation(model, mean0, P0, actions)
         means = torch.cat([mean0[:, None], means[:, :-1]], 1)                # beliefs at 0 .. H-1
         covs = torch.cat([P0[:, None], covs[:, :-1]], 1)
         per_point = lambda s: reward(s, actions.expand(s.shape[0], *actions.shape))

@@ -18,12 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from .autoencoders import in_batches
 from .gp import GP, IdentityMean
-from .nets import IMAGE_SHAPE
+from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 
-OUTPUTSCALE_PRIOR = (1.0, 5.0)
-LENGTHSCALE_PRIOR = (2.0, 0.5)
 
 
 def transitions(states, actions) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -85,13 +82,13 @@ class GPDynamics(nn.Module):
 
     def extend_data(self, states, actions, next_states) -> None:
         """Append transitions to the evidence, keeping the hyperparameters."""
-        self._require_gp()
+        self.require_gp()
         x = self._inputs(states, actions)
         y = torch.as_tensor(next_states, dtype=self.gp.train_y.dtype)
         self.gp.set_data(torch.cat([self.gp.train_x, x.to(self.gp.train_x.dtype)]),
                          torch.cat([self.gp.train_y, y]))
 
-    def _require_gp(self) -> GP:
+    def require_gp(self) -> GP:
         if self.gp is None:
             raise RuntimeError("the model has no evidence yet: call fit(...) or set_data(...) first")
         return self.gp
@@ -122,7 +119,7 @@ class GPDynamics(nn.Module):
         from minibatch MLLs (the subset-of-data term III of Eq. 4.4.19 on B points), which is
         biased (chapter 4.3); a refit on the N evidence points is the exact objective (beyond the
         thesis). Returns ``GP.fit``'s history."""
-        gp = self._require_gp()
+        gp = self.require_gp()
         if not (isinstance(iterations, int) and iterations >= 1):
             raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
         S = self.state_dim
@@ -132,12 +129,12 @@ class GPDynamics(nn.Module):
     # ----- prediction ----------------------------------------------------------------------------
     def predict(self, states, actions) -> tuple[torch.Tensor, torch.Tensor]:
         """p(s_{t+1} | s_t, a_t) of Section 4.2: mean (B, S) and variance (B, S), noise included."""
-        return self._require_gp().predict(self._inputs(states, actions), noise=True)
+        return self.require_gp().predict(self._inputs(states, actions), noise=True)
 
     def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
         """The mean of p(s_{t+1} | s_t, a_t) only, for planning: (B, S) (fast, cached solves, no
         gradients; use ``predict`` for a differentiable prediction)."""
-        gp = self._require_gp()
+        gp = self.require_gp()
         with torch.no_grad():
             return gp.predict_mean(self._inputs(states, actions), dtype=dtype)
 
@@ -149,66 +146,3 @@ class GPDynamics(nn.Module):
             raise ValueError(f"next_states must be {tuple(predicted.shape)} like the predictions "
                              f"for these states and actions, got shape {tuple(target.shape)}")
         return (predicted - target).square().mean().sqrt().item()
-
-
-class LatentGPDynamics(nn.Module):
-    """A latent GP dynamics model from images (Section 4.3, Fig. 4.2).
-
-    encoder: o_t (B, 6, 64, 64) -> s_t (B, J) (a ``nets.Encoder``; its mean when probabilistic);
-    gp_dynamics: the identity-mean ``GPDynamics`` on latent transitions (s_t, a_t) -> s_{t+1};
-    decoder: s_t -> o_t (a ``nets.Decoder``).
-
-    ``predict_mean`` makes it a model for ``propagation.mean_propagation`` and the planners, in
-    latent space; ``predict_observations`` is Fig. 4.2: encode one observation, propagate the
-    latent state through an action sequence, decode every predicted state.
-    """
-
-    def __init__(self, encoder: nn.Module, decoder: nn.Module, gp_dynamics: GPDynamics):
-        super().__init__()
-        if encoder.latent_dim != decoder.latent_dim or encoder.latent_dim != gp_dynamics.state_dim:
-            raise ValueError(f"latent sizes differ: encoder {encoder.latent_dim}, decoder "
-                             f"{decoder.latent_dim}, GP dynamics {gp_dynamics.state_dim}")
-        self.encoder, self.decoder, self.gp_dynamics = encoder, decoder, gp_dynamics
-
-    @property
-    def latent_dim(self) -> int:
-        return self.encoder.latent_dim
-
-    def encode(self, obs, batch_size: int = 256) -> torch.Tensor:
-        """Latent states (the encoder's mean) of observations (N, 6, 64, 64): (N, J), no grad."""
-        def mean(o):
-            out = self.encoder(o)
-            return out[0] if isinstance(out, tuple) else out
-        self.encoder.eval()
-        return in_batches(mean, torch.as_tensor(obs), batch_size)
-
-    def encode_rollouts(self, rollouts) -> torch.Tensor:
-        """Encodings of the observations o_0 .. o_{T-1} of ``rollouts`` (n, T + 1, 6, 64, 64), the
-        states at which its actions were taken and its rewards received: (n * T, J), in the order
-        of ``rollouts.actions.reshape(-1, A)`` and ``rollouts.rewards.reshape(-1)``."""
-        obs = torch.as_tensor(rollouts.observations)[:, :-1]
-        return self.encode(obs.reshape(-1, *obs.shape[2:]))
-
-    def decode(self, states, batch_size: int = 256) -> torch.Tensor:
-        """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, J), no grad."""
-        self.decoder.eval()
-        states = torch.as_tensor(states).to(self.decoder.linear.weight.dtype)
-        return in_batches(self.decoder, states, batch_size)
-
-    def set_evidence(self, obs, actions, next_obs) -> None:
-        """Encode transitions (o_t, a_t, o_{t+1}) and make them the GP's evidence (Section 5.9:
-        new physics, same networks and hyperparameters)."""
-        self.gp_dynamics.set_data(self.encode(obs), actions, self.encode(next_obs))
-
-    def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
-        return self.gp_dynamics.predict_mean(states, actions, dtype=dtype)
-
-    def predict_observations(self, obs0, actions) -> tuple[torch.Tensor, torch.Tensor]:
-        """From observations o_0 (B, 6, 64, 64) and actions (B, H, A): the predicted latent
-        states s_1..s_H (B, H, J) and their decoded observations (B, H, 6, 64, 64)."""
-        from .propagation import mean_propagation
-
-        actions = torch.as_tensor(actions)
-        latents = mean_propagation(self, self.encode(obs0), actions)
-        B, H, J = latents.shape
-        return latents, self.decode(latents.reshape(B * H, J)).reshape(B, H, *IMAGE_SHAPE)

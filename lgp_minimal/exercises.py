@@ -281,7 +281,7 @@ def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -
         A = 0.5 * torch.randn(D, D, generator=g, dtype=DT)
         S = A @ A.T + 0.05 * torch.eye(D, dtype=DT)
         with torch.no_grad():
-            beta = gp._factor()[1][0]
+            beta = gp.posterior().alpha[0]
             l, sf2 = gp.lengthscale[0], gp.outputscale[0]
             expected = moment_matching(gp, m[None], S[None])[0][0, 0]
             nu = X - m

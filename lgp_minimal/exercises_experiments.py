@@ -13,7 +13,8 @@ import torch
 
 from .control import planned_return
 from .data import stack_frames
-from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .dynamics import GPDynamics, transitions
+from .latent_model import LatentGPDynamics
 from .exercise_compare import DT, CheckFailed, _compare, call_student
 from .metrics import plan_error, svr_regression_error
 from .nets import Decoder, Encoder, RewardMLP

@@ -21,6 +21,8 @@ Chapters: book/03_3_gaussian_processes.ipynb, book/05_6_gp_dynamics_on_states.ip
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -34,12 +36,10 @@ from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 from .progress import tqdm
 
-# Test points per block of K_* in ``GP.predict_mean``. Up to this many there is one block, with the
-# same numbers as the unblocked product (every `cpu` chapter plans with J = 1000 candidates). More
-# test points go through one reused buffer block by block, which keeps the kernel matrix in cache
-# and skips a fresh allocation of E M N numbers per call: at N = 1000, E = 3 on 2 cores, M = 3000
-# takes about 3.5 ms instead of 14 and M = 10000 about 11.5 ms instead of 57 (float32; the blocks'
-# float32 sums can differ from the one-block ones by about 1e-6 relative).
+# Test points per block of K_* in ``Posterior.predict_mean``: up to this many there is one block
+# (every ``cpu`` chapter plans with J = 1000 candidates); more go block by block through one reused
+# buffer, which keeps K_* in cache instead of allocating E M N numbers per call
+# (benchmarks/cem_action.py --candidates 10000 times both).
 MEAN_BLOCK = 1024
 
 
@@ -90,6 +90,132 @@ def _as_hyper(name: str, value, shape, dtype, device, lower: float = 0.0) -> tor
     return t
 
 
+def _prior_mean(mean, x: torch.Tensor, n_outputs: int) -> torch.Tensor:
+    """mu(x) of a mean function (None: zero): (M, D) -> (M, E), its shape checked."""
+    if mean is None:
+        return x.new_zeros(x.shape[0], n_outputs)
+    mu = mean(x)
+    if mu.shape != (x.shape[0], n_outputs):
+        raise ValueError(f"mean function returned shape {tuple(mu.shape)}, expected "
+                         f"{(x.shape[0], n_outputs)}")
+    return mu
+
+
+@dataclass(frozen=True, eq=False)
+class Posterior:
+    """The fitted state of E GPs, Eq. (3.3.11): what every prediction reads, frozen.
+
+    ``GP.posterior()`` returns one; it stays valid for the data and hyperparameters it was made
+    from (the GP makes a new one when either changes). Moment matching, the planners and the
+    exercise checks read it instead of the GP's internals.
+
+    | Symbol        | Shape      | Description                                            |
+    |---------------|------------|--------------------------------------------------------|
+    | ``train_x``   | (N, D)     | the training inputs X                                  |
+    | ``lengthscale`` | (E, D)   | l, the RBF-ARD lengthscales                            |
+    | ``outputscale`` | (E,)     | sigma_f^2                                              |
+    | ``noise``     | (E,)       | sigma_n^2                                              |
+    | ``mean``      | callable   | the prior mean function mu, or None (zero)             |
+    | ``L``         | (E, N, N)  | lower Cholesky factor of Ky = K(X, X) + sigma_n^2 I    |
+    | ``alpha``     | (E, N)     | Ky^-1 (y - mu(X))                                      |
+    """
+
+    train_x: torch.Tensor
+    lengthscale: torch.Tensor
+    outputscale: torch.Tensor
+    noise: torch.Tensor
+    mean: Callable[[torch.Tensor], torch.Tensor] | None
+    L: torch.Tensor
+    alpha: torch.Tensor
+
+    @property
+    def n_outputs(self) -> int:
+        return self.alpha.shape[0]
+
+    def prior_mean(self, x: torch.Tensor) -> torch.Tensor:
+        """mu(x): (M, D) -> (M, E)."""
+        return _prior_mean(self.mean, x, self.n_outputs)
+
+    def predict(self, x_star: torch.Tensor, full_cov: bool = False, noise: bool = False):
+        """Eq. (3.3.11) at x_star (M, D): mean (M, E) and variance (M, E), or with ``full_cov``
+        mean (M, E) and covariance (E, M, M); ``noise=True`` adds sigma_n^2. The diagonal case
+        never forms an M x M matrix. No input checks (``GP.predict`` checks)."""
+        Ks = rbf(self.train_x, x_star, self.lengthscale, self.outputscale)   # (E, N, M) K_*
+        # mean = mu_* + K_*^T Ky^-1 (y - mu)
+        mean = self.prior_mean(x_star) + (Ks.mT @ self.alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
+        V = torch.linalg.solve_triangular(self.L, Ks, upper=False)        # (E, N, M) L^-1 K_*
+        if full_cov:
+            # cov = K_** - K_*^T Ky^-1 K_* = K_** - V^T V
+            cov = rbf(x_star, x_star, self.lengthscale, self.outputscale) - V.mT @ V  # (E, M, M)
+            if noise:
+                cov = cov + torch.diag_embed(self.noise[:, None].expand(-1, x_star.shape[0]))
+            return mean, cov
+        # diagonal only: var = sigma_f^2 - sum_n V_nm^2
+        var = (self.outputscale[:, None] - V.square().sum(-2)).clamp_min(0.0)  # (E, M)
+        if noise:
+            var = var + self.noise[:, None]
+        return mean, var.mT                                               # (M, E), (M, E)
+
+    def predict_mean(self, x_star: torch.Tensor, dtype: torch.dtype | None = None,
+                     block: int = MEAN_BLOCK) -> torch.Tensor:
+        """The mean of Eq. (3.3.11) only, fast for the planners' thousands of inputs, no
+        gradients: x_star (M, D) -> (M, E), computed in ``dtype`` (default the GP's).
+
+        log k(x_*, x_n) is a dot product of features (``kernels.log_rbf_features``), so per
+        output GP the M x N block of K_* is one matmul and one exp, and K_*^T alpha one
+        matrix-vector product, into one reused buffer of ``block`` rows (K_* stays in cache and
+        no E M N numbers are allocated per call). Up to ``block`` inputs there is one block."""
+        if not (isinstance(block, int) and block >= 1):
+            raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
+        dtype = dtype or self.train_x.dtype
+        train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
+        with torch.no_grad():
+            x = x_star.to(dtype)
+            query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)
+            E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
+            mean = query.new_empty(E, M)
+            buffer = query.new_empty(min(M, block), N)                         # K_* of one GP, one block
+            for i in range(0, M, block):
+                K = buffer[:min(block, M - i)]
+                for e in range(E):     # one GP at a time: one matmul, exp and matrix-vector product
+                    torch.mm(query[e, i:i + block], train_features[e], out=K).exp_()
+                    torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + block])
+            return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
+
+    def _mean_terms(self, dtype: torch.dtype):
+        """The training side of ``predict_mean`` in ``dtype``, computed once per dtype."""
+        cache = self.__dict__.setdefault("_mean_terms_by_dtype", {})
+        if dtype not in cache:
+            with torch.no_grad():
+                features = log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
+                cache[dtype] = (features.to(dtype).mT.contiguous(),            # (E, D + 2, N)
+                                self.alpha.to(dtype).unsqueeze(-1))            # (E, N, 1)
+        return cache[dtype]
+
+    @cached_property
+    def pair_weights(self) -> torch.Tensor:
+        """W_ab = alpha_a alpha_b^T - [a = b] Ky_a^-1, flattened: (E, E, N * N), the weights of
+        the second moments in moment matching (``moment_matching``)."""
+        with torch.no_grad():
+            Kinv = torch.cholesky_inverse(self.L)                              # (E, N, N)
+            beta = self.alpha
+            W = beta[:, None, :, None] * beta[None, :, None, :]               # (E, E, N, N)
+            idx = torch.arange(beta.shape[0])
+            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1
+            return W.flatten(-2)
+
+
+def posterior(train_x: torch.Tensor, train_y: torch.Tensor, lengthscale: torch.Tensor,
+              outputscale: torch.Tensor, noise: torch.Tensor,
+              mean: Callable[[torch.Tensor], torch.Tensor] | None = None) -> Posterior:
+    """The posterior of E GPs with these hyperparameters given evidence train_x (N, D), train_y
+    (N, E), differentiable in all of them (``GP.posterior`` for a GP's own data; the latent
+    objectives take a batch as the evidence, Section 4.4). No input checks."""
+    residuals = (train_y - _prior_mean(mean, train_x, train_y.shape[-1])).mT        # (E, N) y - mu
+    L, alpha = mll_forward(train_x, residuals, lengthscale, outputscale, noise)[4:]
+    return Posterior(train_x, lengthscale, outputscale, noise, mean, L, alpha)
+
+
 class GP(nn.Module):
     """E independent exact GPs with RBF-ARD kernels, sharing inputs ``train_x``.
 
@@ -111,9 +237,7 @@ class GP(nn.Module):
         self.noise_bound = float(noise_bound)
         self.mean = mean
         self._data_version = 0
-        self._cache = None          # (key, L, alpha), see _factor
-        self._mean_cache = None     # (key, features, alpha), see predict_mean
-        self._mm_cache = None       # (key, beta, weights), filled by moment_matching
+        self._posterior = None      # (state key, Posterior), see posterior()
         x, y = self._check_data(train_x, train_y, dtype, getattr(train_x, "device", None))
         E, D = y.shape[-1], x.shape[-1]
         self.register_buffer("train_x", x)
@@ -180,13 +304,7 @@ class GP(nn.Module):
 
     def prior_mean(self, x: torch.Tensor) -> torch.Tensor:
         """mu(x): (M, D) -> (M, E); zero without a mean function."""
-        if self.mean is None:
-            return x.new_zeros(x.shape[0], self.n_outputs)
-        mu = self.mean(x)
-        if mu.shape != (x.shape[0], self.n_outputs):
-            raise ValueError(f"mean function returned shape {tuple(mu.shape)}, expected "
-                             f"{(x.shape[0], self.n_outputs)}")
-        return mu
+        return _prior_mean(self.mean, x, self.n_outputs)
 
     def _residuals(self) -> torch.Tensor:
         return (self.train_y - self.prior_mean(self.train_x)).mT          # (E, N) y - mu
@@ -195,12 +313,15 @@ class GP(nn.Module):
     def log_marginal_likelihood(self) -> torch.Tensor:
         """Eq. (3.3.13) for each output, summed over the N points (not divided by N): (E,).
 
-        The factorisation it computes also fills the prediction cache.
+        The factorisation it computes is kept as the ``posterior()`` of these hyperparameters.
         """
         keep = []
         mll = ExactMLL.apply(self.train_x, self._residuals(), self.lengthscale,
                              self.outputscale, self.noise, keep)
-        self._cache = (self._cache_key(), keep[0].detach(), keep[1].detach())
+        with torch.no_grad():
+            self._posterior = (self._state_key(), Posterior(
+                self.train_x, self.lengthscale, self.outputscale, self.noise, self.mean,
+                keep[0].detach(), keep[1].detach()))
         return mll
 
     def mll_per_point(self) -> torch.Tensor:
@@ -219,22 +340,27 @@ class GP(nn.Module):
             any(p.requires_grad for p in self.parameters())
             or self.train_x.requires_grad or self.train_y.requires_grad)
 
-    def _cache_key(self):
+    def _state_key(self):
+        """Changes whenever the data or a hyperparameter changes (in place, e.g. an optimiser
+        step, bumps the tensor's version counter)."""
         return (self._data_version, self.train_x.data_ptr(), self.train_y.data_ptr(),
                 tuple((p.data_ptr(), p._version) for p in self.parameters()))
 
-    def _factor(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Cholesky factor L (E, N, N) of K + sigma_n^2 I and alpha = Ky^-1 (y - mu) (E, N)."""
+    def posterior(self) -> Posterior:
+        """The fitted state every prediction reads (Eq. 3.3.11): a frozen :class:`Posterior`.
+
+        Without gradients (under ``torch.no_grad()``) it is computed once and reused until the
+        data or a hyperparameter changes; otherwise it is built afresh, differentiable in the
+        hyperparameters and the data."""
         if self._needs_graph():
-            return mll_forward(self.train_x, self._residuals(), self.lengthscale,
-                                self.outputscale, self.noise)[4:]
-        key = self._cache_key()
-        if self._cache is None or self._cache[0] != key:
+            return posterior(self.train_x, self.train_y, self.lengthscale, self.outputscale,
+                             self.noise, self.mean)
+        key = self._state_key()
+        if self._posterior is None or self._posterior[0] != key:
             with torch.no_grad():
-                L, alpha = mll_forward(self.train_x, self._residuals(), self.lengthscale,
-                                        self.outputscale, self.noise)[4:]
-            self._cache = (key, L, alpha)
-        return self._cache[1], self._cache[2]
+                self._posterior = (key, posterior(self.train_x, self.train_y, self.lengthscale,
+                                                  self.outputscale, self.noise, self.mean))
+        return self._posterior[1]
 
     def _check_test_x(self, test_x, dtype) -> torch.Tensor:
         """test_x as an (M, D) tensor of ``dtype``, else a ValueError saying what is wrong."""
@@ -253,67 +379,25 @@ class GP(nn.Module):
         return x
 
     def predict(self, test_x, full_cov: bool = False, noise: bool = False):
-        """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function.
+        """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function
+        (``Posterior.predict`` after checking the input).
 
         Returns:
             mean (M, E) and variance (M, E); with ``full_cov=True`` mean (M, E) and
             covariance (E, M, M). ``noise=True`` adds sigma_n^2 (the predictive of y).
-            The diagonal case never forms an M x M matrix.
         """
-        x_star = self._check_test_x(test_x, self.train_x.dtype)
-        L, alpha = self._factor()
-        lengthscale, outputscale = self.lengthscale, self.outputscale
-        Ks = rbf(self.train_x, x_star, lengthscale, outputscale)           # (E, N, M) K_*
-        # Eq. (3.3.11): mean = mu_* + K_*^T Ky^-1 (y - mu)
-        mean = self.prior_mean(x_star) + (Ks.mT @ alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
-        V = torch.linalg.solve_triangular(L, Ks, upper=False)             # (E, N, M) L^-1 K_*
-        if full_cov:
-            # Eq. (3.3.11): cov = K_** - K_*^T Ky^-1 K_* = K_** - V^T V
-            cov = rbf(x_star, x_star, lengthscale, outputscale) - V.mT @ V  # (E, M, M)
-            if noise:
-                cov = cov + torch.diag_embed(self.noise[:, None].expand(-1, x_star.shape[0]))
-            return mean, cov
-        # Eq. (3.3.11), diagonal only: var = sigma_f^2 - sum_n V_nm^2
-        var = (outputscale[:, None] - V.square().sum(-2)).clamp_min(0.0)  # (E, M)
-        if noise:
-            var = var + self.noise[:, None]
-        return mean, var.mT                                               # (M, E), (M, E)
+        return self.posterior().predict(self._check_test_x(test_x, self.train_x.dtype),
+                                        full_cov=full_cov, noise=noise)
 
-    def predict_mean(self, test_x: torch.Tensor, dtype: torch.dtype | None = None) -> torch.Tensor:
-        """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E).
-
-        Caches the scaled training inputs and alpha = Ky^-1 (y - mu) (in ``dtype``, default the
-        GP's) and evaluates K_*^T alpha per output GP as one matmul, one exp and one matrix-vector
-        product (per block of ``MEAN_BLOCK`` test points when there are more); the input is checked
-        as in ``predict`` (shape, finite) at the cost of one sum.
-        Without gradients only; with them it falls back to ``predict``.
-        """
+    def predict_mean(self, test_x: torch.Tensor, dtype: torch.dtype | None = None,
+                     block: int = MEAN_BLOCK) -> torch.Tensor:
+        """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E)
+        (``Posterior.predict_mean``; the input is checked as in ``predict`` at the cost of one
+        sum). Without gradients only; with them it falls back to ``predict``."""
         if self._needs_graph() or (torch.is_tensor(test_x) and test_x.requires_grad):
             return self.predict(test_x)[0]
-        dtype = dtype or self.train_x.dtype
-        x = self._check_test_x(test_x, dtype)
-        key = (self._cache_key(), dtype)
-        if self._mean_cache is None or self._mean_cache[0] != key:
-            _, alpha = self._factor()
-            with torch.no_grad():
-                features = log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
-            self._mean_cache = (key, features.to(dtype).mT.contiguous(),  # (E, D + 2, N)
-                                alpha.to(dtype).unsqueeze(-1))
-        _, train_features, alpha = self._mean_cache
-        with torch.no_grad():
-            query = log_rbf_features(x, self.lengthscale.to(dtype))              # (E, M, D + 2)
-            E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
-            mean = query.new_empty(E, M)
-            buffer = query.new_empty(min(M, MEAN_BLOCK), N)                     # K_* of one GP, one block
-            for i in range(0, M, MEAN_BLOCK):
-                K = buffer[:min(MEAN_BLOCK, M - i)]
-                for e in range(E):     # one GP at a time: a matmul, an exp and a matrix-vector
-                    # product into one reused buffer; on 2 cores at M = N = 1000, E = 3 in float32
-                    # this took 0.85-1.1 ms against 1.65-1.7 ms for the E GPs batched with bmm
-                    # (measured side by side), mostly from the matrix-vector product
-                    torch.mm(query[e, i:i + MEAN_BLOCK], train_features[e], out=K).exp_()
-                    torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + MEAN_BLOCK])
-            return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
+        x = self._check_test_x(test_x, dtype or self.train_x.dtype)
+        return self.posterior().predict_mean(x, dtype=dtype, block=block)
 
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
                          noise: bool = False) -> torch.Tensor:

@@ -27,7 +27,8 @@ import torch
 
 from .checkpoint import checkpoint_path, cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
 from .data import Rollouts, collect_rollouts, rollouts_fingerprint
-from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .dynamics import GPDynamics, transitions
+from .latent_model import LatentGPDynamics
 from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
 from .progress import tqdm

@@ -32,22 +32,6 @@ from .gp import GP, IdentityMean
 from .linalg import check_covariance
 
 
-def _cached_terms(gp: GP):
-    """beta (E, N) and the pair weights W (E, E, N * N), cached per data / hyperparameters."""
-    key = gp._cache_key()
-    cache = gp._mm_cache
-    if cache is None or cache[0] != key:
-        with torch.no_grad():
-            L, beta = gp._factor()
-            Kinv = torch.cholesky_inverse(L)                                  # (E, N, N)
-            W = beta[:, None, :, None] * beta[None, :, None, :]               # (E, E, N, N)
-            idx = torch.arange(beta.shape[0])
-            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1
-            cache = (key, beta, W.flatten(-2))
-        gp._mm_cache = cache
-    return cache[1], cache[2]
-
-
 BLOCK_ELEMENTS = 2**23          # N x N entries per chunk of inputs: 64 MB of float64
 
 
@@ -74,11 +58,11 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
         raise ValueError("mean contains NaN or inf")
     check_covariance(cov, "cov (the input covariance)")
     chunk = chunk or max(1, BLOCK_ELEMENTS // (N * N))
-    beta, W = _cached_terms(gp)
     with torch.no_grad():
-        ls2 = gp.lengthscale.detach().square()                                # (E, D) Lambda
-        sf2 = gp.outputscale.detach()                                         # (E,)
-        sn2 = gp.noise.detach()
+        post = gp.posterior()
+    beta, W = post.alpha, post.pair_weights                                   # (E, N), (E, E, N * N)
+    ls2 = post.lengthscale.square()                                           # (E, D) Lambda
+    sf2, sn2 = post.outputscale, post.noise                                   # (E,), (E,)
     E = ls2.shape[0]
     # Without gradients the N x N blocks go to one reused buffer: allocating fresh pages for every
     # block costs more than the matmul and the exp together.
@@ -141,59 +125,3 @@ def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma, buffer=None):
             S[:, a, c] = value
             S[:, c, a] = value
     return M, S, C
-
-
-def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True):
-    """Carry a Gaussian state belief through H steps of a ``GPDynamics`` (Section 4.6.2).
-
-    The input of each step is the joint Gaussian of [s_t, a_t] with a known action (zero action
-    covariance); the identity mean adds the state and its cross-covariances.
-
-    Args: mean0 (B, S), cov0 (B, S, S), actions (B, H, A).
-    Returns: means (B, H, S) and covariances (B, H, S, S) of s_1 .. s_H.
-    """
-    gp = model._require_gp()
-    m = torch.as_tensor(mean0, dtype=gp.train_x.dtype)
-    P = torch.as_tensor(cov0, dtype=gp.train_x.dtype)
-    actions = torch.as_tensor(actions, dtype=gp.train_x.dtype)
-    B, H, A = actions.shape
-    S = m.shape[1]
-    means, covs = [], []
-    for t in range(H):
-        x_mean = torch.cat([m, actions[:, t]], -1)                             # (B, S + A)
-        x_cov = m.new_zeros(B, S + A, S + A)
-        x_cov[:, :S, :S] = P
-        m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
-        means.append(m)
-        covs.append(P)
-    return torch.stack(means, 1), torch.stack(covs, 1)
-
-
-def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: int,
-                            noise: bool = True):
-    """Particles through H steps of a ``GPDynamics``: each particle draws its next state from the
-    GP's predictive at its own state (Chapter 6's alternative to moment matching).
-
-    Returns sample means (B, H, S), sample covariances (B, H, S, S) and particles (B, P, H, S).
-    """
-    gp = model._require_gp()
-    g = torch.Generator().manual_seed(seed)
-    m = torch.as_tensor(mean0, dtype=torch.float64)
-    P = torch.as_tensor(cov0, dtype=torch.float64)
-    actions = torch.as_tensor(actions, dtype=torch.float64)
-    B, H, A = actions.shape
-    S = m.shape[1]
-    L = torch.linalg.cholesky(P + 1e-12 * torch.eye(S, dtype=P.dtype))
-    s = m[:, None] + (L[:, None] @ torch.randn(B, n_samples, S, 1, generator=g, dtype=P.dtype)).squeeze(-1)
-    particles = []
-    with torch.no_grad():
-        for t in range(H):
-            a = actions[:, t, None].expand(B, n_samples, A).reshape(-1, A)
-            mu, var = gp.predict(torch.cat([s.reshape(-1, S), a], -1), noise=noise)
-            s = (mu + var.sqrt() * torch.randn(mu.shape, generator=g, dtype=mu.dtype)).reshape(B, n_samples, S)
-            particles.append(s)
-    particles = torch.stack(particles, 2)                                      # (B, P, H, S)
-    centred = particles - particles.mean(1, keepdim=True)
-    covs = torch.einsum("bphi,bphj->bhij", centred, centred) / (n_samples - 1)
-    return particles.mean(1), covs, particles
-

@@ -29,11 +29,10 @@ import math
 import torch
 
 from .autoencoders import gaussian_kl, reparametrize
-from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .kernels import rbf
-from .linalg import safe_cholesky
-from .mll import FIX_HINT, ExactMLL
-from .priors import gamma_log_prob, snr_penalty
+from .gp import IdentityMean, posterior
+from .mll import ExactMLL
+from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR, gamma_log_prob, snr_penalty
 
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
@@ -139,16 +138,19 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
 
 def gp_predictive(gp, x_train, y_train, x_test):
     """The identity-mean GP's predictive N(mean, var) (noise included) at x_test given evidence
-    (x_train (N, S + A), y_train (N, S)); differentiable in all arguments and hyperparameters."""
+    (x_train (N, S + A), y_train (N, S)) and ``gp``'s hyperparameters, Eq. (3.3.11);
+    differentiable in all arguments and hyperparameters.
+
+    The factorisation is ``gp.posterior``'s; the mean sums K_*^T alpha elementwise and the
+    variance is floored at the noise bound after adding the noise (``Posterior.predict`` uses a
+    matrix product and floors before): the same formula in the order the book's joint models
+    were trained with, kept so that they reproduce bit for bit."""
     S = y_train.shape[-1]
-    Ky = rbf(x_train, x_train, gp.lengthscale, gp.outputscale)                         # (E, N, N)
-    Ky = Ky + torch.diag_embed(gp.noise[:, None].expand(-1, x_train.shape[0]))
-    L = safe_cholesky(Ky, names=[f"latent GP {e}" for e in range(S)], hint=FIX_HINT)
-    r = (y_train - x_train[:, :S]).mT.unsqueeze(-1)                                    # (E, N, 1)
-    alpha = torch.cholesky_solve(r, L)                                                 # (E, N, 1)
+    post = posterior(x_train, y_train, gp.lengthscale, gp.outputscale, gp.noise, IdentityMean(S))
+    alpha = post.alpha.unsqueeze(-1)                                                    # (E, N, 1)
     Ks = rbf(x_train, x_test, gp.lengthscale, gp.outputscale)                          # (E, N, M)
     mean = x_test[:, :S] + (Ks * alpha).sum(-2).mT                                     # (M, S)
-    v = torch.linalg.solve_triangular(L, Ks, upper=False)                              # (E, N, M)
+    v = torch.linalg.solve_triangular(post.L, Ks, upper=False)                         # (E, N, M)
     var = (gp.outputscale[:, None] - v.square().sum(-2) + gp.noise[:, None]).mT        # (M, S)
     return mean, var.clamp_min(gp.noise_bound)
 

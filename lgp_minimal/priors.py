@@ -11,6 +11,12 @@ import math
 
 import torch
 
+# Section 5.6's hyperpriors of the GP dynamics models, (concentration, rate) of Eq. (3.3.17):
+# sigma_f^2 ~ Gamma(1, 5) (mean 0.2) and every lengthscale ~ Gamma(2, 0.5) (mean 4, mode 2); the
+# joint training of Section 5.7.2 uses the same.
+OUTPUTSCALE_PRIOR = (1.0, 5.0)
+LENGTHSCALE_PRIOR = (2.0, 0.5)
+
 
 def gamma_log_prob(x: torch.Tensor, concentration: float, rate: float) -> torch.Tensor:
     """Log density of Gamma(alpha=concentration, beta=rate) at x > 0, Eq. (3.3.17).

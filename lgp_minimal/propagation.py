@@ -1,7 +1,9 @@
-"""Propagating states through a learned dynamics model (Section 4.6).
+"""Propagating states through a learned dynamics model over a horizon (Section 4.6).
 
 - Mean propagation (4.6.1): feed the predicted mean back as the next input.
-- Moment matching (4.6.2) and Monte-Carlo particles (Chapter 6), from ``moment_matching``.
+- Moment matching (4.6.2): carry a Gaussian belief, each step's moments in closed form
+  (``moment_matching.moment_matching``, one step of a GP with a Gaussian input).
+- Monte-Carlo particles (Chapter 6's alternative): each particle samples its own next state.
 
 Any model with ``predict_mean(states (B, S), actions (B, A)) -> (B, S)`` works (``GPDynamics``
 and, in latent space, the latent models).
@@ -12,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from .moment_matching import moment_matching, moment_matching_propagation, monte_carlo_propagation
+from .moment_matching import moment_matching
 
 __all__ = ["mean_propagation", "moment_matching", "moment_matching_propagation",
            "monte_carlo_propagation"]
@@ -38,3 +40,61 @@ def mean_propagation(model, s0, actions, dtype: torch.dtype | None = None) -> to
         s = model.predict_mean(s, actions[:, t], dtype=dtype)               # (B, S)
         out.append(s)
     return torch.stack(out, 1)                                              # (B, H, S)
+
+
+def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True):
+    """Carry a Gaussian state belief through H steps of GP dynamics (Section 4.6.2): ``model`` is
+    a ``GPDynamics``, or a ``LatentGPDynamics`` in latent space (anything with ``require_gp()``).
+
+    The input of each step is the joint Gaussian of [s_t, a_t] with a known action (zero action
+    covariance); the identity mean adds the state and its cross-covariances.
+
+    Args: mean0 (B, S), cov0 (B, S, S), actions (B, H, A).
+    Returns: means (B, H, S) and covariances (B, H, S, S) of s_1 .. s_H.
+    """
+    gp = model.require_gp()
+    m = torch.as_tensor(mean0, dtype=gp.train_x.dtype)
+    P = torch.as_tensor(cov0, dtype=gp.train_x.dtype)
+    actions = torch.as_tensor(actions, dtype=gp.train_x.dtype)
+    B, H, A = actions.shape
+    S = m.shape[1]
+    means, covs = [], []
+    for t in range(H):
+        x_mean = torch.cat([m, actions[:, t]], -1)                             # (B, S + A)
+        x_cov = m.new_zeros(B, S + A, S + A)
+        x_cov[:, :S, :S] = P
+        m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
+        means.append(m)
+        covs.append(P)
+    return torch.stack(means, 1), torch.stack(covs, 1)
+
+
+def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: int,
+                            noise: bool = True):
+    """Particles through H steps of GP dynamics (``model`` as in ``moment_matching_propagation``):
+    each particle draws its next state from the GP's predictive at its own state (Chapter 6's
+    alternative to moment matching).
+
+    Returns sample means (B, H, S), sample covariances (B, H, S, S) and particles (B, P, H, S).
+    """
+    gp = model.require_gp()
+    g = torch.Generator().manual_seed(seed)
+    m = torch.as_tensor(mean0, dtype=torch.float64)
+    P = torch.as_tensor(cov0, dtype=torch.float64)
+    actions = torch.as_tensor(actions, dtype=torch.float64)
+    B, H, A = actions.shape
+    S = m.shape[1]
+    L = torch.linalg.cholesky(P + 1e-12 * torch.eye(S, dtype=P.dtype))
+    s = m[:, None] + (L[:, None] @ torch.randn(B, n_samples, S, 1, generator=g, dtype=P.dtype)).squeeze(-1)
+    particles = []
+    with torch.no_grad():
+        for t in range(H):
+            a = actions[:, t, None].expand(B, n_samples, A).reshape(-1, A)
+            mu, var = gp.predict(torch.cat([s.reshape(-1, S), a], -1), noise=noise)
+            s = (mu + var.sqrt() * torch.randn(mu.shape, generator=g, dtype=mu.dtype)).reshape(B, n_samples, S)
+            particles.append(s)
+    particles = torch.stack(particles, 2)                                      # (B, P, H, S)
+    centred = particles - particles.mean(1, keepdim=True)
+    covs = torch.einsum("bphi,bphj->bhij", centred, centred) / (n_samples - 1)
+    return particles.mean(1), covs, particles
+

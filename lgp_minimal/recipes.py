@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from . import store
 from .budget import Budget
 from .data import DATA_VERSION, Rollouts, collect_rollouts
-from .dynamics import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .latent_training import ACTION_REPEAT, JointConfig
+from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .representation import LATENT_DIMS, VARIANTS, RepresentationData
 
 MODEL_VERSION = 1            # bump when the training code changes the weights a recipe produces

@@ -31,7 +31,8 @@ from .autoencoders import Autoencoder, train_autoencoder
 from .budget import Budget
 from .checkpoint import read_checkpoint
 from .data import CACHE_FIX, cache_dir
-from .dynamics import GPDynamics, LatentGPDynamics, transitions
+from .dynamics import GPDynamics, transitions
+from .latent_model import LatentGPDynamics
 from .files import ensure_writable
 from .latent_training import new_latent_model, train_joint, train_separate
 from .recipes import (GP_FIT, NETWORK_KINDS, STORED_BUDGET, Recipe, RepresentationData, book_recipes,

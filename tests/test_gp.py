@@ -1,4 +1,5 @@
 """The exact GP against scikit-learn, finite differences and its own invariants."""
+import dataclasses
 import math
 
 import numpy as np
@@ -160,25 +161,44 @@ def test_snr_penalty_shape():
     assert p[0] == 0 and abs(p[1].item() - 1.0) < 1e-12 and p[2] > 100
 
 
-def test_cache_is_reused_and_invalidated():
+def test_the_posterior_is_reused_frozen_and_renewed_when_data_or_hyperparameters_change():
     gp, x, y, _ = random_gp(0)
     x_star = torch.randn(4, 3, dtype=DT)
     with torch.no_grad():
         m1, _ = gp.predict(x_star)
-        L1 = gp._cache[1]
-        gp.predict(x_star)
-        assert gp._cache[1] is L1                                        # reused
+        post = gp.posterior()
+        assert gp.posterior() is post                                     # reused
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            post.alpha = post.alpha * 2
+        torch.testing.assert_close(post.predict(x_star)[0], m1, rtol=0, atol=0)
         gp.set_hyperparameters(noise=0.3)
+        assert gp.posterior() is not post                                 # hyperparameters changed
         m2, _ = gp.predict(x_star)
-        assert gp._cache[1] is not L1                                    # hyperparameters changed
         gp.set_data(x[:10], y[:10])
+        assert gp.posterior().train_x.shape == (10, 3)                     # data changed
         m3, _ = gp.predict(x_star)
     assert not torch.allclose(m1, m2) and not torch.allclose(m2, m3)
-    # an optimiser step (in-place) invalidates it too
+    # an optimiser step (in-place) renews it too
+    before = gp.posterior()
     gp.fit(1, progress=False)
     with torch.no_grad():
+        assert gp.posterior() is not before
         m4, _ = gp.predict(x_star)
     assert not torch.allclose(m3, m4)
+    # with gradients the posterior is differentiable in the hyperparameters
+    gp.posterior().predict(x_star)[0].sum().backward()
+    assert gp.raw_lengthscale.grad is not None and torch.isfinite(gp.raw_lengthscale.grad).all()
+
+
+def test_predict_mean_blocks_are_a_parameter():
+    gp, _, _, _ = random_gp(4, N=50)
+    x_star = torch.randn(300, 3, dtype=DT)
+    with torch.no_grad():
+        ref = gp.predict(x_star)[0]
+        for block in (1, 7, 300, 5000):
+            torch.testing.assert_close(gp.predict_mean(x_star, block=block), ref, rtol=1e-10, atol=1e-12)
+        with pytest.raises(ValueError, match="block must be a positive integer"):
+            gp.predict_mean(x_star, block=0)
 
 
 def test_fast_mean_in_blocks_equals_the_posterior_mean():

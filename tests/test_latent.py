@@ -8,7 +8,8 @@ import torch
 from torch.distributions import Normal
 
 from lgp_minimal.data import collect_rollouts
-from lgp_minimal.dynamics import GPDynamics, LatentGPDynamics
+from lgp_minimal.dynamics import GPDynamics
+from lgp_minimal.latent_model import LatentGPDynamics
 from lgp_minimal.gp import GP, IdentityMean
 from lgp_minimal.latent_training import JointConfig, latent_multistep_errors, train_joint
 from lgp_minimal.nets import Decoder, Encoder
