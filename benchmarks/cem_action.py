@@ -12,7 +12,7 @@ one run, median of --repeats actions each:
 
 With ``--candidates J`` above ``gp.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row
 is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
-blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once, as in one block.
+blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once (``block=J``).
 
 Target: the fast float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
 episode of chapter 5.8 takes minutes, not hours). Chapters 4.7 and 5.8 print their times and
@@ -30,11 +30,11 @@ import gymnasium
 import torch
 
 import lgp_minimal.envs  # noqa: F401
-from lgp_minimal import gp as gp_module
+from lgp_minimal.gp import MEAN_BLOCK
 from lgp_minimal.control import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
-from lgp_minimal.planning import cem
+from lgp_minimal.planning import CEMConfig, cem
 from lgp_minimal.true_dynamics import observed_reward
 
 TARGET_S_PER_ACTION = 2.0              # fast float32 at J = 1000, H = 20, I = 10, N = 1000
@@ -52,11 +52,16 @@ class Plain:
 
 
 class Fast:
-    def __init__(self, model, dtype):
-        self.model, self.dtype = model, dtype
+    """Mean propagation through ``GP.predict_mean`` in ``dtype`` with K_* in blocks of ``block``
+    rows."""
+
+    def __init__(self, model, dtype, block):
+        self.model, self.dtype, self.block = model, dtype, block
 
     def predict_mean(self, states, actions, dtype=None):
-        return self.model.predict_mean(states, actions, dtype=self.dtype)
+        with torch.no_grad():
+            return self.model.gp.predict_mean(torch.cat([states, actions], -1), dtype=self.dtype,
+                                              block=self.block)
 
 
 def main():
@@ -64,7 +69,8 @@ def main():
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--candidates", type=int, default=1000, help="J (thesis: 10000)")
     args = parser.parse_args()
-    J, block = args.candidates, gp_module.MEAN_BLOCK
+    J, block = args.candidates, MEAN_BLOCK
+    config = CEMConfig(horizon=20, iterations=10, candidates=J, elites=100)
     data = collect_rollouts("lgp/Pendulum-v0", 20, 50, seed=0, progress=False)   # 1000 transitions
     model = GPDynamics(3, 1)
     model.fit(*transitions(data.states, data.actions), iterations=50, progress=False)
@@ -72,20 +78,19 @@ def main():
     s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
     print(f"N={model.gp.train_x.shape[0]}, J={J}, H=20, I=10, K=100, torch threads "
           f"{torch.get_num_threads()}, median of {args.repeats} actions")
-    rows = [("fast predict_mean float64", Fast(model, torch.float64), block),
-            ("fast predict_mean float32", Fast(model, torch.float32), block)]
+    rows = [("fast predict_mean float64", Fast(model, torch.float64, block)),
+            ("fast predict_mean float32", Fast(model, torch.float32, block))]
     if J <= block:
-        rows.insert(0, ("plain batched (GP.predict, float64)", Plain(model), block))
+        rows.insert(0, ("plain batched (GP.predict, float64)", Plain(model)))
     else:
-        rows.append(("fast predict_mean float32, K_* at once", Fast(model, torch.float32), J))
+        rows.append(("fast predict_mean float32, K_* at once", Fast(model, torch.float32, J)))
     plans = {}
-    for name, m, rows_per_block in rows:
-        gp_module.MEAN_BLOCK = rows_per_block
+    for name, m in rows:
         times = []
         for rep in range(args.repeats):
             t0 = time.perf_counter()
-            plans[name] = cem(lambda a: planned_return(m, reward, s0, a), 20, 1, (-2.0, 2.0), 10,
-                              J, 100, seed=rep)
+            plans[name] = cem(lambda a: planned_return(m, reward, s0, a), config, 1, (-2.0, 2.0),
+                              seed=rep)
             times.append(time.perf_counter() - t0)
         median = statistics.median(times)
         target = ""
@@ -93,7 +98,6 @@ def main():
             target = (f"  (target <= {TARGET_S_PER_ACTION:g} s: "
                       f"{'met' if median <= TARGET_S_PER_ACTION else 'NOT met'})")
         print(f"{name:40s} {median:7.3f} s per action{target}")
-    gp_module.MEAN_BLOCK = block
     first = list(plans.values())
     print(f"max |first action| difference between the plans (same seed): "
           f"{max((p[0] - first[0][0]).abs().item() for p in first):.2e}")

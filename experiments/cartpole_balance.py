@@ -29,10 +29,10 @@ import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
 from lgp_minimal import get_device
-from lgp_minimal.agents import latent_agent, mpc_settings
+from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent
 from lgp_minimal.control import mpc_episode, on_policy_mpc
 from lgp_minimal.latent_training import ACTION_REPEAT
-from lgp_minimal.recipes import physical_gp_recipe
+from lgp_minimal.recipes import cem_config, physical_gp_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
@@ -55,17 +55,17 @@ def measure(budget) -> list[dict]:
     T, env = budget.control_steps, gymnasium.make(CARTPOLE)
     true_reward = observed_reward(env)
     step_reward = lambda s, a: REPEAT * true_reward(s, a)     # one model step is 3 environment steps
-    mpc = mpc_settings(budget)
-    episode = lambda model, reward, latent=False: mpc_episode(env, model, reward, T, start="upright", latent=latent,
-                                                            seed=0, action_repeat=REPEAT, **mpc)
+    mpc = dict(propagation=BOOK_PROPAGATION, start="upright", action_repeat=REPEAT, progress=False)
+    config = cem_config(budget)
+    episode = lambda model, reward: mpc_episode(env, model, reward, T, config, seed=0, **mpc)
     runs = {"CEM on the simulator": episode(TrueDynamics(env, action_repeat=REPEAT), step_reward)}
     physical = get_model(physical_gp_recipe(CARTPOLE, budget, REPEAT), progress=False).model
     runs["physical GP, random data"] = episode(physical, step_reward)
     agent = latent_agent(CARTPOLE, budget, budget.joint_seeds[0], device=device)
-    runs["latent GP (joint), random data"] = episode(agent.model, agent.reward, latent=True)
+    runs["latent GP (joint), random data"] = episode(agent.model, agent.reward)
     rounds = on_policy_mpc(env, copy.deepcopy(agent.model), agent.reward, rounds=budget.on_policy_rounds, steps=T,
-                           latent=True, start="upright", action_repeat=REPEAT,
-                           refit_iterations=max(1, budget.dynamics_iterations // 3), seed=1, **mpc)
+                           config=config, refit_iterations=max(1, budget.dynamics_iterations // 3), seed=1,
+                           **mpc)
     for k, run in enumerate(rounds):
         runs[f"latent GP, on-policy round {k + 1} (evidence {run['evidence']})"] = run
     rows = [{"quantity": f"{name}: steps with the pole up (of {T})", "value": steps_up(run),

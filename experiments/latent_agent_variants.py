@@ -47,7 +47,7 @@ def measure(budget) -> list[dict]:
                     ("GP refit on its evidence", refit, agent.reward, "same networks, evidence and reward model"),
                     ("standardised reward model", agent.model, std_reward, f"reward validation MSE {std_val:.3f}")]
         for name, model, reward, note in variants:
-            runs = run_episodes(env, model, reward, budget, latent=True)
+            runs = run_episodes(env, model, reward, budget)
             mean, std, returns = returns_summary(runs)
             holds = [hold_angle(run) for run in runs]
             rows.append({"quantity": f"seed {seed}, {name}: return", "value": mean,

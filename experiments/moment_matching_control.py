@@ -20,11 +20,10 @@ import numpy as np
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.agents import mpc_settings
-from lgp_minimal.control import mpc_episode
+from lgp_minimal.control import MeanPropagation, MomentMatching, mpc_episode
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import transitions
-from lgp_minimal.recipes import physical_gp_recipe
+from lgp_minimal.recipes import moment_matching_cem_config, physical_gp_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import observed_reward
@@ -41,14 +40,15 @@ def measure(budget) -> list[dict]:
     keep = torch.randperm(len(S), generator=torch.Generator().manual_seed(0))[:budget.mm_planning_evidence]
     small = copy.deepcopy(physical)
     small.set_data(S[keep], A[keep], S2[keep])
-    sizes = mpc_settings(budget, iterations=budget.mm_iterations, candidates=budget.mm_candidates,
-                         elites=max(1, budget.mm_candidates // 10), dtype=None)   # float64, as moment matching
-    label = f"J={sizes['candidates']}, I={sizes['iterations']}, K={sizes['elites']}, N={len(keep)}"
+    config = moment_matching_cem_config(budget)
+    label = f"J={config.candidates}, I={config.iterations}, K={config.elites}, N={len(keep)}"
     rows = []
-    for propagation in ("moment_matching", "mean"):
-        run = mpc_episode(env, small, reward, budget.control_steps, propagation=propagation, seed=0, **sizes)
+    # both in float64, as moment matching computes
+    for name, propagation in (("moment matching", MomentMatching()), ("mean", MeanPropagation())):
+        run = mpc_episode(env, small, reward, budget.control_steps, config, propagation=propagation,
+                          seed=0, progress=False)
         per_action = float(np.median(run["plan_time_s"]))
-        rows.append({"quantity": f"{propagation.replace('_', ' ')} propagation: return over {budget.control_steps} steps",
+        rows.append({"quantity": f"{name} propagation: return over {budget.control_steps} steps",
                      "value": run["return"], "note": f"{label}; {per_action:.3f} s per action (median)"})
         print(rows[-1]["quantity"], f"{run['return']:.2f}", rows[-1]["note"], flush=True)
     return rows

@@ -3,10 +3,9 @@
 Chapter 5.8 and the control experiments (``experiments/``) compare agents that differ only in the
 model they plan with; this module builds them the same way everywhere:
 
-- ``mpc_settings(budget)``: the CEM sizes of Section 4.7.3 (H, I, J, K) from a budget, float32
-  mean propagation;
-- ``run_episodes``: ``episodes`` MPC episodes from the hanging start, episode e with seed e (the
-  start's noise and the planner's samples), and ``returns_summary`` of them (mean, std, returns);
+- ``run_episodes``: ``episodes`` MPC episodes from the hanging start with the budget's CEM sizes
+  (``recipes.cem_config``) and float32 mean propagation, episode e with seed e (the start's noise
+  and the planner's samples), and ``returns_summary`` of them (mean, std, returns);
 - ``latent_agent``: the joint model of Section 5.7 for one seed (from the book's store, the cache
   or trained) with the thesis's reward MLP fitted on the encodings of its training sequences
   (Section 5.8), with Section 5.3's read-out of the physical state from its latent state
@@ -21,31 +20,29 @@ import numpy as np
 import torch
 
 from .budget import Budget
-from .control import mpc_episode, train_reward_model
+from .control import MeanPropagation, mpc_episode, train_reward_model
 from .data import Rollouts
 from .metrics import svr_regression_error
-from .recipes import joint_data, joint_recipe
+from .planning import CEMConfig
+from .recipes import cem_config, joint_data, joint_recipe
 from .trained_models import Obtained, get_model
 
 
-def mpc_settings(budget: Budget, **overrides) -> dict:
-    """Keyword arguments of ``control.mpc_episode`` for the budget's CEM (Section 4.7.3)."""
-    settings = dict(horizon=budget.cem_horizon, iterations=budget.cem_iterations,
-                    candidates=budget.cem_candidates, elites=budget.cem_elites,
-                    dtype=torch.float32, progress=False)
-    return {**settings, **overrides}
+BOOK_PROPAGATION = MeanPropagation(dtype=torch.float32)   # what the book's agents plan with
 
 
 def run_episodes(env, model, reward, budget: Budget, episodes: int | None = None, *,
-                 latent: bool = False, **overrides) -> list[dict]:
+                 config: CEMConfig | None = None, propagation=BOOK_PROPAGATION, **mpc_kwargs) -> list[dict]:
     """``episodes`` (default ``budget.control_episodes``) MPC episodes of ``budget.control_steps``
-    steps; episode e uses seed e. ``overrides`` replace entries of ``mpc_settings``."""
+    steps; episode e uses seed e. ``config``: the CEM sizes (default ``recipes.cem_config(budget)``);
+    ``propagation`` and ``mpc_kwargs`` go to ``control.mpc_episode``."""
     count = budget.control_episodes if episodes is None else episodes
     if count < 1:
         raise ValueError(f"episodes must be at least 1, got {count}")
-    settings = mpc_settings(budget, **overrides)
-    return [mpc_episode(env, model, reward, budget.control_steps, latent=latent, seed=e, **settings)
-            for e in range(count)]
+    config = cem_config(budget) if config is None else config
+    mpc_kwargs.setdefault("progress", False)
+    return [mpc_episode(env, model, reward, budget.control_steps, config, propagation=propagation,
+                        seed=e, **mpc_kwargs) for e in range(count)]
 
 
 def returns_summary(runs: list[dict]) -> tuple[float, float, np.ndarray]:

@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import copy
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .data import stack_frames
 from .linalg import all_finite
 from .nets import RewardMLP
-from .planning import cem, sigma_point_expectation
+from .planning import CEMConfig, cem, sigma_point_expectation
 from .progress import tqdm
 from .propagation import mean_propagation, moment_matching_propagation
 
@@ -123,43 +123,74 @@ def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
         return sigma_point_expectation(per_point, means, covs).sum(-1)
 
 
-PROPAGATIONS = ("mean", "moment_matching")
+@dataclass(frozen=True)
+class MeanPropagation:
+    """Plan with the return of the mean trajectory (Section 4.6.1, the thesis's planner).
+    ``dtype``: of the GP's mean computation (None: the model's float64; float32 is about 1.6
+    times faster and changes predictions by about 1e-5)."""
+
+    dtype: torch.dtype | None = None
+
+    def returns(self, model, reward, belief: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return planned_return(model, reward, belief, actions, dtype=self.dtype)
 
 
-def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int, candidates: int,
-                elites: int, latent: bool = False, start="hanging", seed: int = 0,
-                action_repeat: int = 1, propagation: str = "mean", belief_cov: float = 1e-4,
-                dtype: torch.dtype | None = None, warm_start: bool = False,
+@dataclass(frozen=True)
+class MomentMatching:
+    """Plan with the expected return under a Gaussian belief N(belief, ``belief_cov`` I) carried
+    by moment matching (Section 4.6.2; GP models only, see ``expected_planned_return``)."""
+
+    belief_cov: float = 1e-4
+
+    def __post_init__(self):
+        if not (np.isfinite(self.belief_cov) and self.belief_cov >= 0):
+            raise ValueError(f"belief_cov must be a number >= 0 (the belief's variance), got "
+                             f"{self.belief_cov!r}")
+
+    def returns(self, model, reward, belief: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        cov = self.belief_cov * torch.eye(belief.shape[0], dtype=torch.float64)
+        return expected_planned_return(model, reward, belief, cov, actions)
+
+
+def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagation=None,
+                start="hanging", seed: int = 0, action_repeat: int = 1,
                 progress: bool = True) -> dict:
-    """Closed-loop control (Section 4.7.3): re-plan with CEM at every step.
+    """Closed-loop control (Section 4.7.3): re-plan with CEM at every step, apply the first action.
 
     Args:
         env: an ``lgp`` environment (``gymnasium.make(...)``); it is reset with ``start`` (a start
             name or a physical state).
-        model: ``predict_mean(states, actions)`` in its own state space: ``GPDynamics`` or
-            ``true_dynamics.TrueDynamics`` on the observed state encoding, or ``LatentGPDynamics``
-            with ``latent=True`` (the belief is then the encoding of the last two frames).
+        model: in its own state space, with ``predict_mean(states, actions, dtype=None)`` and
+            ``belief(observed_states (T, S), frames (T + 1, H, W, 3)) -> (T, S)``, which says what
+            the model's state is: ``GPDynamics`` and ``true_dynamics.TrueDynamics`` take the
+            observed state, ``LatentGPDynamics`` encodes the last two frames.
         reward: callable (states (..., S), actions (..., A)) -> (...,) in the model's space (the
             true reward, ``true_dynamics.observed_reward``, or a ``RewardMLP``).
         steps: model steps; each applies the action ``action_repeat`` times in the environment
             (the model's time step: 3 for the CartPole models of Section 5.7.2) and sums the rewards.
-        propagation: "mean" (Section 4.6.1, the thesis's) or "moment_matching" (the expected return
-            under a Gaussian belief with covariance ``belief_cov`` * I at the current state;
-            GP models only).
-        dtype: of the GP's mean computation in the planner (None: the model's float64).
-        warm_start: start each step's CEM from the previous step's plan shifted by one step (its
-            last action 0) instead of from zeros (beyond the thesis's Algorithm 1, which starts
-            every step afresh); the sampling width still starts at 1.
+        config: the CEM sizes. propagation: how a plan is scored, ``MeanPropagation()`` (the
+            default) or ``MomentMatching(belief_cov)``: anything with
+            ``returns(model, reward, belief (S,), actions (J, H, A)) -> (J,)``.
     Returns:
-        ``states`` (steps + 1, P) physical states, ``frames`` (steps + 2, H, W, 3) the frames seen
-        (frame 0 is i_{-1}), ``actions`` (steps, A), ``rewards`` (steps,), ``return``, ``beliefs``
-        (steps, S) the model's states at each step, ``plans`` (steps, H, S) the predicted
-        trajectories of the chosen plans, ``plan_time_s`` per step.
+        a dict:
+
+        | Key             | Shape             | Description                                        |
+        |-----------------|-------------------|----------------------------------------------------|
+        | ``states``      | (steps + 1, P)    | the physical states visited                        |
+        | ``frames``      | (steps + 2, H, W, 3) | the frames seen (frame 0 is i_{-1})             |
+        | ``actions``     | (steps, A)        | the actions applied                                |
+        | ``rewards``     | (steps,)          | the environment's rewards (summed over repeats)    |
+        | ``return``      | float             | their sum                                          |
+        | ``beliefs``     | (steps, S)        | the model's state at each step                     |
+        | ``plans``       | (steps, H, S)     | the predicted trajectory of each chosen plan       |
+        | ``plan_time_s`` | (steps,)          | seconds to choose each action                      |
     """
-    if propagation not in PROPAGATIONS:
-        raise ValueError(f"propagation must be one of {PROPAGATIONS}, got {propagation!r}")
-    if not (np.isfinite(belief_cov) and belief_cov >= 0):
-        raise ValueError(f"belief_cov must be a number >= 0 (the belief's variance), got {belief_cov!r}")
+    if not isinstance(config, CEMConfig):
+        raise TypeError(f"config must be a CEMConfig, got {type(config).__name__}")
+    propagation = MeanPropagation() if propagation is None else propagation
+    if not callable(getattr(propagation, "returns", None)):
+        raise TypeError(f"propagation must have returns(model, reward, belief, actions) (e.g. "
+                        f"MeanPropagation() or MomentMatching()), got {propagation!r}")
     if not (isinstance(action_repeat, int) and action_repeat >= 1) or steps < 1:
         raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
     base = env.unwrapped
@@ -169,26 +200,15 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
     frames = [base.render_states(base.state[None])[0]] * 2                  # i_{-1} = i_0 at rest
     out = {k: [] for k in ("actions", "rewards", "beliefs", "plans", "plan_time_s")}
     states = [base.state.copy()]
-    plan = None
     for t in tqdm(range(steps), desc="MPC", disable=not progress, leave=False):
         t0 = time.perf_counter()
-        if latent:
-            obs = stack_frames(np.stack(frames[-2:])[None].astype(np.float32) / 255.0)[0, -1:]
-            belief = model.encode(torch.from_numpy(obs))[0].to(torch.float64)
-        else:
-            belief = torch.as_tensor(base.observe(base.state), dtype=torch.float64)
+        belief = torch.as_tensor(model.belief(base.observe(base.state)[None], np.stack(frames[-2:])),
+                                 dtype=torch.float64)[0]                    # (S,)
         if not all_finite(belief):
-            source = "the encoding of the last two frames" if latent else "the observed state"
-            raise ValueError(f"the belief at step {t} ({source}) is NaN or inf; the model cannot "
-                             "plan from it")
-        if propagation == "mean":
-            objective = lambda a: planned_return(model, reward, belief, a, dtype=dtype)
-        else:
-            cov = belief_cov * torch.eye(belief.shape[0], dtype=torch.float64)
-            objective = lambda a: expected_planned_return(model, reward, belief, cov, a)
-        init = torch.cat([plan[1:], plan.new_zeros(1, A)]) if warm_start and plan is not None else None
-        plan = cem(objective, horizon, A, (low, high), iterations, candidates, elites,
-                   seed=seed * 100003 + t, init_mean=init)
+            raise ValueError(f"the belief at step {t} ({type(model).__name__}.belief) is NaN or "
+                             "inf; the model cannot plan from it")
+        plan = cem(lambda a: propagation.returns(model, reward, belief, a), config, A, (low, high),
+                   seed=seed * 100003 + t)
         with torch.no_grad():
             predicted = mean_propagation(model, belief[None], plan[None])[0]
         action = plan[0].numpy().astype(np.float32)
@@ -208,39 +228,35 @@ def mpc_episode(env, model, reward, steps: int, *, horizon: int, iterations: int
     return result
 
 
-def observed_transitions(env, model, episode: dict, latent: bool = False):
-    """The transitions an episode of :func:`mpc_episode` visited, in the model's state space:
-    (states (T, S), actions (T, A), next states (T, S)) as float64, from the observed encoding of
-    the physical states or, for a latent model, the encodings of the frames it saw."""
-    if latent:
-        obs = stack_frames(episode["frames"][None].astype(np.float32) / 255.0)[0]  # (T + 1, 6, H, W)
-        s = model.encode(torch.from_numpy(obs)).to(torch.float64)
-    else:
-        s = torch.as_tensor(env.unwrapped.observe(episode["states"]), dtype=torch.float64)
+def observed_transitions(env, model, episode: dict):
+    """The transitions an episode of :func:`mpc_episode` visited, in the model's state space
+    (``model.belief`` of its states and frames): states (T, S), actions (T, A), next states
+    (T, S), float64."""
+    s = torch.as_tensor(model.belief(env.unwrapped.observe(episode["states"]), episode["frames"]),
+                        dtype=torch.float64)                                # (T + 1, S)
     a = torch.as_tensor(episode["actions"], dtype=torch.float64)
     return s[:-1], a, s[1:]
 
 
-def on_policy_mpc(env, model, reward, rounds: int, steps: int, *, latent: bool = False,
+def on_policy_mpc(env, model, reward, rounds: int, steps: int, config: CEMConfig, *,
                   refit_iterations: int = 0, seed: int = 0, progress: bool = True,
                   **mpc_kwargs) -> list[dict]:
     """Chapter 6's on-policy data collection: plan and act with MPC, add the executed transitions
     to the GP's evidence, optionally refit the hyperparameters on all evidence, repeat.
 
-    ``model`` (a ``GPDynamics``, or a ``LatentGPDynamics`` with ``latent=True``, whose networks
-    stay fixed) is changed in place. Returns the episodes of :func:`mpc_episode` in order; each
-    has ``evidence`` (the GP's evidence size while it was planned).
+    ``model`` (a ``GPDynamics``, or a ``LatentGPDynamics`` whose networks stay fixed) is changed
+    in place. ``mpc_kwargs`` go to :func:`mpc_episode`. Returns its episodes in order; each has
+    ``evidence`` (the GP's evidence size while it was planned).
     """
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
-    dynamics = model.gp_dynamics if latent else model
     episodes = []
     for k in tqdm(range(rounds), desc="on-policy rounds", disable=not progress, leave=False):
-        episode = mpc_episode(env, model, reward, steps, latent=latent, seed=seed + k,
-                              progress=progress, **mpc_kwargs)
-        episode["evidence"] = int(dynamics.gp.train_x.shape[0])
+        episode = mpc_episode(env, model, reward, steps, config, seed=seed + k, progress=progress,
+                              **mpc_kwargs)
+        episode["evidence"] = int(model.require_gp().train_x.shape[0])
         episodes.append(episode)
-        dynamics.extend_data(*observed_transitions(env, model, episode, latent))
+        model.extend_data(*observed_transitions(env, model, episode))
         if refit_iterations:
-            dynamics.refit(refit_iterations)
+            model.refit(refit_iterations)
     return episodes

@@ -127,6 +127,11 @@ class GPDynamics(nn.Module):
         return self.fit(x[:, :S], x[:, S:], y, iterations=iterations, lr=lr, progress=progress)
 
     # ----- prediction ----------------------------------------------------------------------------
+    def belief(self, observed_states, frames=None) -> torch.Tensor:
+        """The model's state at T time points: the observed states (T, S) themselves, float64
+        (``frames`` are for the latent models, which encode them; see ``control.mpc_episode``)."""
+        return torch.as_tensor(np.asarray(observed_states), dtype=torch.float64)
+
     def predict(self, states, actions) -> tuple[torch.Tensor, torch.Tensor]:
         """p(s_{t+1} | s_t, a_t) of Section 4.2: mean (B, S) and variance (B, S), noise included."""
         return self.require_gp().predict(self._inputs(states, actions), noise=True)

@@ -18,7 +18,7 @@ from .latent_model import LatentGPDynamics
 from .exercise_compare import DT, CheckFailed, _compare, call_student
 from .metrics import plan_error, svr_regression_error
 from .nets import Decoder, Encoder, RewardMLP
-from .planning import cem
+from .planning import CEMConfig, cem
 
 
 def _images(g, *shape) -> torch.Tensor:
@@ -185,11 +185,11 @@ def check_reward_data(student_data: Callable, seed: int = 24) -> None:
 
 
 def check_latent_mpc_action(student_action: Callable, n_cases: int = 3, seed: int = 25) -> None:
-    """Check ``student_action(model, reward, frames (2, 64, 64, 3) uint8 [i_{t-1}, i_t], horizon,
-    iterations, candidates, elites, seed) -> (A,)``: one step of Section 5.8's MPC in latent space,
-    the first action of the CEM plan from the encoding of o_t = [i_t, i_{t-1}]."""
+    """Check ``student_action(model, reward, frames (2, 64, 64, 3) uint8 [i_{t-1}, i_t], config,
+    seed) -> (A,)``: one step of Section 5.8's MPC in latent space, the first action of the CEM plan
+    (sizes ``config``, a ``planning.CEMConfig``) from the encoding of o_t = [i_t, i_{t-1}]."""
     rollouts = _tiny_rollouts(seed)
-    sizes = dict(horizon=5, iterations=2, candidates=20, elites=4)
+    config = CEMConfig(horizon=5, iterations=2, candidates=20, elites=4)
     for k in range(n_cases):
         model = tiny_latent_model(seed + k, motion=True)
         torch.manual_seed(seed + k)
@@ -199,12 +199,11 @@ def check_latent_mpc_action(student_action: Callable, n_cases: int = 3, seed: in
         def first_action(pair):
             obs = torch.from_numpy(stack_frames(pair[None].astype(np.float32) / 255.0)[0, -1:])
             belief = model.encode(obs)[0].to(DT)
-            plan = cem(lambda a: planned_return(model, reward, belief, a), sizes["horizon"], 1, (-2.0, 2.0),
-                       sizes["iterations"], sizes["candidates"], sizes["elites"], seed=k)
+            plan = cem(lambda a: planned_return(model, reward, belief, a), config, 1, (-2.0, 2.0), seed=k)
             return plan[0]
 
         expected = first_action(frames)
-        got = call_student(student_action, model, reward, frames, *sizes.values(), k)
+        got = call_student(student_action, model, reward, frames, config, k)
         _compare("the action", torch.as_tensor(got, dtype=DT).reshape(-1), expected.to(DT), f"case {k + 1}",
                  rtol=1e-6, diagnoses={"the two frames are stacked in the wrong order (o_t is [i_t, i_{t-1}])":
                                        first_action(frames[::-1].copy()).to(DT)})

@@ -53,12 +53,12 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
 
     from . import envs  # noqa: F401  (registers the environments)
     from .control import mpc_episode, planned_return
-    from .planning import cem
+    from .planning import CEMConfig, cem
     from .true_dynamics import TrueDynamics, observed_reward
 
     env = gymnasium.make("lgp/Pendulum-v0")
     model, reward = TrueDynamics(env), observed_reward(env)
-    sizes = dict(horizon=6, iterations=2, candidates=60, elites=6)
+    config = CEMConfig(horizon=6, iterations=2, candidates=60, elites=6)
     calls = []
 
     def plan(belief, t):
@@ -66,12 +66,12 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
         if belief.shape != (3,):
             raise CheckFailed(f"plan expects the observed state (3,) [cos, sin, theta_dot], got shape "
                                  f"{tuple(belief.shape)}")
-        result = cem(lambda a: planned_return(model, reward, belief, a), sizes["horizon"], 1, (-2.0, 2.0),
-                     sizes["iterations"], sizes["candidates"], sizes["elites"], seed=int(t))
+        result = cem(lambda a: planned_return(model, reward, belief, a), config, 1, (-2.0, 2.0),
+                     seed=int(t))
         calls.append((belief.clone(), int(t), result.clone()))
         return result
 
-    expected = mpc_episode(env, model, reward, steps, seed=0, progress=False, **sizes)
+    expected = mpc_episode(env, model, reward, steps, config, seed=0, progress=False)
     got = student_loop(env, plan, steps)
     if not (isinstance(got, (tuple, list)) and len(got) == 3):
         raise CheckFailed("return (states, actions, rewards)")

@@ -11,10 +11,12 @@ book/05_7_learning_dynamics_from_visual_input.ipynb.
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
 from .autoencoders import in_batches
+from .data import stack_frames
 from .dynamics import GPDynamics
 from .nets import IMAGE_SHAPE
 from .propagation import mean_propagation
@@ -63,6 +65,21 @@ class LatentGPDynamics(nn.Module):
         self.decoder.eval()
         states = torch.as_tensor(states).to(self.decoder.linear.weight.dtype)
         return in_batches(self.decoder, states, batch_size)
+
+    def belief(self, observed_states, frames) -> torch.Tensor:
+        """The latent states at T time points from the frames seen, (T + 1, H, W, 3) uint8 (frame
+        t and t + 1 make observation o_t, Section 5.2): their encodings (T, J), float64. The
+        observed physical states are not used: the agent sees only images."""
+        obs = stack_frames(np.asarray(frames)[None].astype(np.float32) / 255.0)[0]  # (T, 6, H, W)
+        return self.encode(torch.from_numpy(obs)).to(torch.float64)
+
+    def extend_data(self, states, actions, next_states) -> None:
+        """Append latent transitions to the GP's evidence (the networks stay as they are)."""
+        self.gp_dynamics.extend_data(states, actions, next_states)
+
+    def refit(self, iterations: int, lr: float = 0.1, progress: bool = False) -> dict:
+        """``GPDynamics.refit`` of the latent GP on its evidence."""
+        return self.gp_dynamics.refit(iterations, lr=lr, progress=progress)
 
     def set_evidence(self, obs, actions, next_obs) -> None:
         """Encode transitions (o_t, a_t, o_{t+1}) and make them the GP's evidence (Section 5.9:

@@ -2,7 +2,9 @@
 
 ``cem`` follows Algorithm 1 line by line, batched over the J candidates: sample J action sequences
 from a diagonal Gaussian (starting at N(0, I), clipped to the action bounds), score them with the
-objective, refit mean and variance to the K best (Eq. 4.7.5), repeat I times, return the mean.
+objective, refit mean and variance to the K best (Eq. 4.7.5), repeat I times, return the mean. Its
+sizes travel as one ``CEMConfig``; ``trace=`` records every iteration (``CEMIteration``), which
+is what chapter 4.7 draws.
 
 ``expected_saturating_reward`` is the closed-form expectation of PILCO's saturating reward
 exp(-1/2 (s - s*)^T W (s - s*)) under a Gaussian state belief, which makes the expected return of
@@ -13,6 +15,8 @@ Thesis: Sections 4.7.2, 4.7.3, Algorithm 1; Deisenroth and Rasmussen (2011) for 
 """
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from typing import Callable
 
 import torch
@@ -20,56 +24,98 @@ import torch
 from .linalg import all_finite, check_covariance
 
 
-def cem(objective: Callable[[torch.Tensor], torch.Tensor], horizon: int, action_dim: int,
-        action_bounds: tuple[float, float], iterations: int, candidates: int, elites: int,
-        seed: int | None = None, history: list | None = None,
-        init_mean: torch.Tensor | None = None) -> torch.Tensor:
+@dataclass(frozen=True)
+class CEMConfig:
+    """The sizes of Algorithm 1 (Section 4.7.3). Section 5.8 plans with H = 20, I = 10,
+    J = 10000, K = 100 (the ``full`` budget); ``recipes.cem_config`` gives a budget's."""
+
+    horizon: int          # H: steps of each action sequence
+    iterations: int       # I: refits of the sampling distribution
+    candidates: int       # J: action sequences sampled per iteration
+    elites: int           # K <= J: the best ones the distribution is refitted to
+
+    def __post_init__(self):
+        for name in ("horizon", "iterations", "candidates", "elites"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"CEMConfig.{name} must be a positive integer, got {value!r}")
+        if self.elites > self.candidates:
+            raise ValueError(f"CEMConfig needs elites <= candidates, got elites={self.elites}, "
+                             f"candidates={self.candidates}")
+
+    def replace(self, **changes) -> "CEMConfig":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class CEMIteration:
+    """One iteration of Algorithm 1 as ``cem(trace=...)`` records it.
+
+    | Symbol          | Shape      | Description                                              |
+    |-----------------|------------|----------------------------------------------------------|
+    | ``sample_mean``, ``sample_std`` | (H, A) | f_{i-1}, the Gaussian the candidates came from |
+    | ``candidates``  | (J, H, A)  | the sampled action sequences, clipped to the bounds      |
+    | ``returns``     | (J,)       | their returns under the objective                        |
+    | ``elites``      | (K,)       | indices of the K best candidates                         |
+    | ``elite_mean``, ``elite_std`` | (H, A) | f_i, refitted to the elites (Eq. 4.7.5)      |
+    """
+
+    sample_mean: torch.Tensor
+    sample_std: torch.Tensor
+    candidates: torch.Tensor
+    returns: torch.Tensor
+    elites: torch.Tensor
+    elite_mean: torch.Tensor
+    elite_std: torch.Tensor
+
+    @property
+    def elite_return(self) -> float:
+        """The mean return of the elites."""
+        return self.returns[self.elites].mean().item()
+
+
+def cem(objective: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, action_dim: int,
+        action_bounds: tuple[float, float], seed: int | None = None,
+        trace: list | None = None) -> torch.Tensor:
     """Algorithm 1: the cross-entropy method over action sequences.
 
     Args:
         objective: maps candidate sequences (J, H, A) to their returns (J,) (higher is better).
-        horizon: H. action_dim: A. action_bounds: (low, high), candidates are clipped to it.
-        iterations: I. candidates: J. elites: K <= J. seed: for the candidate samples.
-        history: if a list is given, the mean return of the elites is appended per iteration.
-        init_mean: (H, A) mean of f_0 instead of zeros (beyond Algorithm 1: MPC's warm start from
-            the previous step's plan, shifted by one step); f_0's standard deviation stays 1.
+        config: the sizes H, I, J, K. action_dim: A. action_bounds: (low, high), candidates are
+            clipped to it. seed: for the candidate samples.
+        trace: if a list is given, one :class:`CEMIteration` is appended per iteration.
     Returns:
         the final mean action sequence (H, A).
     """
-    if not (1 <= elites <= candidates) or iterations < 1 or horizon < 1:
-        raise ValueError(f"need 1 <= elites <= candidates and iterations, horizon >= 1; got "
-                         f"elites={elites}, candidates={candidates}, iterations={iterations}, "
-                         f"horizon={horizon}")
+    if not isinstance(config, CEMConfig):
+        raise TypeError(f"config must be a CEMConfig(horizon, iterations, candidates, elites), got "
+                        f"{type(config).__name__}")
     low, high = action_bounds
     if not low < high:
         raise ValueError(f"action_bounds must be (low, high) with low < high, got {action_bounds}")
+    H, J, K = config.horizon, config.candidates, config.elites
     g = torch.Generator().manual_seed(seed) if seed is not None else None
-    # line 1: f_0 = N(0, I) (or N(init_mean, I), a warm start)
-    mean = torch.zeros(horizon, action_dim, dtype=torch.float64)
-    if init_mean is not None:
-        init_mean = torch.as_tensor(init_mean, dtype=torch.float64)
-        if init_mean.shape != mean.shape or not torch.isfinite(init_mean).all():
-            raise ValueError(f"init_mean must be a finite ({horizon}, {action_dim}) action sequence, "
-                             f"got shape {tuple(init_mean.shape)}")
-        mean = init_mean.clone()
-    std = torch.ones(horizon, action_dim, dtype=torch.float64)
-    for _ in range(iterations):                                             # line 2
+    # line 1: f_0 = N(0, I)
+    mean = torch.zeros(H, action_dim, dtype=torch.float64)
+    std = torch.ones(H, action_dim, dtype=torch.float64)
+    for _ in range(config.iterations):                                      # line 2
         # line 3: J candidates from f_{i-1}, clipped to the action bounds
-        noise = torch.randn(candidates, horizon, action_dim, generator=g, dtype=torch.float64)
+        noise = torch.randn(J, H, action_dim, generator=g, dtype=torch.float64)
         actions = (mean + std * noise).clamp(low, high)                     # (J, H, A)
         returns = torch.as_tensor(objective(actions), dtype=torch.float64)  # line 4, (J,)
-        if returns.shape != (candidates,):
-            raise ValueError(f"objective must return ({candidates},) returns, got {tuple(returns.shape)}")
+        if returns.shape != (J,):
+            raise ValueError(f"objective must return ({J},) returns, got {tuple(returns.shape)}")
         if not all_finite(returns):
             bad = int((~torch.isfinite(returns)).sum())
-            raise ValueError(f"the objective returned NaN or inf for {bad} of {candidates} "
-                             f"candidates (first: {returns[~torch.isfinite(returns)][0].item()}); "
-                             "CEM cannot rank them. Check the model's predictions and the reward "
-                             "for these actions")
-        best = _elite_indices(returns, elites)                              # line 5
-        mean, std = _refit(actions[best])                                   # lines 6-7
-        if history is not None:
-            history.append(returns[best].mean().item())
+            raise ValueError(f"the objective returned NaN or inf for {bad} of {J} candidates "
+                             f"(first: {returns[~torch.isfinite(returns)][0].item()}); CEM cannot "
+                             "rank them. Check the model's predictions and the reward for these "
+                             "actions")
+        best = _elite_indices(returns, K)                                   # line 5
+        new_mean, new_std = _refit(actions[best])                           # lines 6-7
+        if trace is not None:
+            trace.append(CEMIteration(mean, std, actions, returns, best, new_mean, new_std))
+        mean, std = new_mean, new_std
     return mean                                                             # line 9
 
 

@@ -14,8 +14,9 @@ JSON configuration, named by its key (``store.artefact_key``). Five kinds:
 
 :func:`book_recipes` lists every model the chapters request at a budget; ``trained_models``
 returns the model of a recipe (from the store that ships with the book, the reader's cache, or
-training now). This is the only module that turns a ``Budget`` into training settings: the training
-loops take small configurations (``train_autoencoder``'s arguments, ``latent_training.JointConfig``).
+training now). This is the only module that turns a ``Budget`` into settings: the training loops
+and the planner take small configurations (``train_autoencoder``'s arguments,
+``latent_training.JointConfig``, ``planning.CEMConfig`` from :func:`cem_config`).
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ from . import store
 from .budget import Budget
 from .data import DATA_VERSION, Rollouts, collect_rollouts
 from .latent_training import ACTION_REPEAT, JointConfig
+from .planning import CEMConfig
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .representation import LATENT_DIMS, VARIANTS, RepresentationData
 
@@ -159,6 +161,21 @@ def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> 
               "batch_size": budget.ae_batch_size, "lr": 1e-3, "seed": seed,
               "snapshot_epochs": snapshots, "data": representation_spec(env_id, budget)}
     return Recipe(f"{_env_name(env_id)} {variant}, seed {seed}", "autoencoder", config)
+
+
+def cem_config(budget: Budget) -> CEMConfig:
+    """The CEM sizes of Section 4.7.3 (H, I, J, K) that the book's MPC plans with at ``budget``."""
+    return CEMConfig(horizon=budget.cem_horizon, iterations=budget.cem_iterations,
+                     candidates=budget.cem_candidates, elites=budget.cem_elites)
+
+
+def moment_matching_cem_config(budget: Budget) -> CEMConfig:
+    """Smaller CEM sizes for planning through moment matching (Section 4.6.2), whose every
+    candidate costs a closed-form moment computation per step: J = ``mm_candidates``,
+    I = ``mm_iterations``, K = J / 10."""
+    return cem_config(budget).replace(iterations=budget.mm_iterations,
+                                      candidates=budget.mm_candidates,
+                                      elites=max(1, budget.mm_candidates // 10))
 
 
 def joint_config(budget: Budget, seed: int, **changes) -> JointConfig:

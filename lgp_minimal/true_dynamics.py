@@ -45,6 +45,10 @@ class TrueDynamics:
         self.state_dim = 3 if isinstance(self.env, PendulumEnv) else 5
         self.action_dim = 1
 
+    def belief(self, observed_states, frames=None) -> torch.Tensor:
+        """The observed states (T, S) as the model's states, float64 (``control.mpc_episode``)."""
+        return torch.as_tensor(observed_states, dtype=torch.float64)
+
     def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
         s = torch.as_tensor(states, dtype=dtype or torch.float64)
         a = torch.as_tensor(actions, dtype=s.dtype)

@@ -24,7 +24,7 @@ from lgp_minimal.dynamics import GPDynamics
 from lgp_minimal.files import NotWritableError
 from lgp_minimal.gp import FitDivergedError
 from lgp_minimal.kernels import rbf
-from lgp_minimal.planning import cem, expected_saturating_reward, sigma_point_expectation
+from lgp_minimal.planning import CEMConfig, cem, expected_saturating_reward, sigma_point_expectation
 from lgp_minimal.propagation import moment_matching
 from lgp_minimal.results import DamagedRecordError, load_record, load_results, save_result
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
@@ -128,9 +128,9 @@ def test_cem_refuses_objectives_that_return_nan_or_inf():
             r[3] = bad
             return r
         with pytest.raises(ValueError, match=r"returned NaN or inf for 1 of 20 candidates"):
-            cem(objective, 3, 1, (-1, 1), 2, 20, 5, seed=0)
+            cem(objective, CEMConfig(3, 2, 20, 5), 1, (-1, 1), seed=0)
     with pytest.raises(ValueError, match="20 of 20"):
-        cem(lambda a: torch.full((20,), float("nan")), 3, 1, (-1, 1), 2, 20, 5, seed=0)
+        cem(lambda a: torch.full((20,), float("nan")), CEMConfig(3, 2, 20, 5), 1, (-1, 1), seed=0)
 
 
 class NaNModel(TrueDynamics):
@@ -147,8 +147,7 @@ def test_planning_names_a_model_or_a_reward_that_yields_nan():
     with pytest.raises(ValueError, match="reward .*returned NaN"):
         planned_return(TrueDynamics(env), lambda s, a: s[..., 0] * float("nan"), s0, actions)
     with pytest.raises(ValueError, match="dynamics model NaNModel predicted NaN"):
-        mpc_episode(env, NaNModel(env), observed_reward(env), 3, horizon=3, iterations=1,
-                    candidates=8, elites=2, progress=False)
+        mpc_episode(env, NaNModel(env), observed_reward(env), 3, CEMConfig(3, 1, 8, 2), progress=False)
 
 
 # ----- 8. the planners' fast path checks its inputs ---------------------------------------------

@@ -5,8 +5,8 @@ import pytest
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal import planning
-from lgp_minimal.control import mpc_episode, planned_return, train_reward_model
+from lgp_minimal.control import MomentMatching, mpc_episode, planned_return, train_reward_model
+from lgp_minimal.planning import CEMConfig
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.envs import pendulum_reward
@@ -87,8 +87,8 @@ def pendulum_gp():
 
 def test_an_mpc_episode_runs_and_beats_doing_nothing(pendulum_gp):
     env = gymnasium.make("lgp/Pendulum-v0")
-    out = mpc_episode(env, pendulum_gp, observed_pendulum_reward, steps=12, horizon=10, iterations=3,
-                      candidates=100, elites=10, seed=0, progress=False)
+    out = mpc_episode(env, pendulum_gp, observed_pendulum_reward, 12, CEMConfig(10, 3, 100, 10),
+                      seed=0, progress=False)
     assert out["states"].shape == (13, 2) and out["actions"].shape == (12, 1)
     assert out["plans"].shape == (12, 10, 3) and np.all(np.abs(out["actions"]) <= 2.0)
     env.unwrapped.reset(seed=0, options={"start": "hanging"})
@@ -117,8 +117,8 @@ def test_sigma_point_expectation_is_exact_for_cubics_and_matches_monte_carlo():
 def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top():
     from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
     env = gymnasium.make("lgp/Pendulum-v0")
-    out = mpc_episode(env, TrueDynamics(env), observed_reward(env), steps=6, horizon=8, iterations=3,
-                      candidates=200, elites=20, seed=0, action_repeat=2, progress=False)
+    out = mpc_episode(env, TrueDynamics(env), observed_reward(env), 6, CEMConfig(8, 3, 200, 20),
+                      seed=0, action_repeat=2, progress=False)
     assert out["states"].shape == (7, 2) and out["frames"].shape == (8, 64, 64, 3)
     # each model step applied its action twice: replay the actions in a fresh environment
     base = env.unwrapped
@@ -128,9 +128,13 @@ def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top():
         total += base.step(a)[1] + base.step(a)[1]
     np.testing.assert_allclose(base.state, out["states"][-1])
     assert total == pytest.approx(out["return"])
-    with pytest.raises(ValueError, match="propagation"):
-        mpc_episode(env, TrueDynamics(env), observed_reward(env), 2, horizon=2, iterations=1,
-                    candidates=4, elites=2, propagation="particles")
+    with pytest.raises(TypeError, match="propagation must have returns"):
+        mpc_episode(env, TrueDynamics(env), observed_reward(env), 2, CEMConfig(2, 1, 4, 2),
+                    propagation="particles")
+    with pytest.raises(TypeError, match="config must be a CEMConfig"):
+        mpc_episode(env, TrueDynamics(env), observed_reward(env), 2, dict(horizon=2))
+    with pytest.raises(ValueError, match="belief_cov"):
+        MomentMatching(belief_cov=-1.0)
 
 
 def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp):
@@ -151,13 +155,13 @@ def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp)
     samples = quadratic(mu + var.sqrt() * mc, actions[:, 1].expand(200_000, 2, 1))
     expected = quadratic(s0.expand(2, 3), actions[:, 0]) + samples.mean(0)
     assert ((value - expected).abs() < 4 * samples.std(0) / 200_000**0.5 + 1e-9).all()
-    out = mpc_episode(env, pendulum_gp, reward, steps=3, horizon=4, iterations=2, candidates=20,
-                      elites=5, propagation="moment_matching", progress=False)
+    out = mpc_episode(env, pendulum_gp, reward, 3, CEMConfig(4, 2, 20, 5), propagation=MomentMatching(),
+                      progress=False)
     assert np.isfinite(out["return"]) and out["plans"].shape == (3, 4, 3)
     model = copy.deepcopy(pendulum_gp)
     n0 = model.gp.train_x.shape[0]
-    episodes = on_policy_mpc(env, model, reward, rounds=2, steps=5, horizon=4, iterations=2,
-                             candidates=20, elites=5, refit_iterations=2, progress=False)
+    episodes = on_policy_mpc(env, model, reward, rounds=2, steps=5, config=CEMConfig(4, 2, 20, 5),
+                             refit_iterations=2, progress=False)
     assert [e["evidence"] for e in episodes] == [n0, n0 + 5]
     assert model.gp.train_x.shape[0] == n0 + 10
     # the added evidence is the episodes' own transitions
@@ -165,21 +169,3 @@ def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp)
     obs = env.unwrapped.observe(last["states"])
     np.testing.assert_allclose(model.gp.train_x[-5:, :3].numpy(), obs[:-1], rtol=1e-6)
     np.testing.assert_allclose(model.gp.train_y[-5:].numpy(), obs[1:], rtol=1e-6)
-
-
-def test_warm_started_mpc_starts_each_plan_from_the_previous_one_shifted(pendulum_gp, monkeypatch):
-    import lgp_minimal.control as control
-    calls = []
-
-    def recording_cem(*args, init_mean=None, **kwargs):
-        plan = planning.cem(*args, init_mean=init_mean, **kwargs)
-        calls.append((init_mean, plan))
-        return plan
-    monkeypatch.setattr(control, "cem", recording_cem)
-    env = gymnasium.make("lgp/Pendulum-v0")
-    out = mpc_episode(env, pendulum_gp, observed_pendulum_reward, steps=4, horizon=5, iterations=2,
-                      candidates=40, elites=5, seed=0, warm_start=True, progress=False)
-    assert calls[0][0] is None and len(calls) == 4
-    for (_, previous), (init, _) in zip(calls, calls[1:]):
-        torch.testing.assert_close(init, torch.cat([previous[1:], torch.zeros(1, 1, dtype=previous.dtype)]))
-    assert np.isfinite(out["return"])

@@ -426,10 +426,10 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
     with pytest.raises(AssertionError, match="encodings of o_\\{t\\+1\\}"):
         check_reward_data(lambda m, r: data(m, r, shift=1))
 
-    def action(model, reward, frames, H, I, J, K, seed, order=slice(None)):
+    def action(model, reward, frames, config, seed, order=slice(None)):
         obs = torch.from_numpy(stack_frames(frames[order][None].astype(np.float32) / 255.0)[0, -1:])
         belief = model.encode(obs)[0].to(torch.float64)
-        return cem(lambda a: planned_return(model, reward, belief, a), H, 1, (-2.0, 2.0), I, J, K, seed=seed)[0]
+        return cem(lambda a: planned_return(model, reward, belief, a), config, 1, (-2.0, 2.0), seed=seed)[0]
 
     check_latent_mpc_action(action)
     with pytest.raises(AssertionError, match="wrong order"):

@@ -10,7 +10,8 @@ import pytest
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
 from lgp_minimal import get_budget
-from lgp_minimal.agents import hold_angle, mpc_settings, returns_summary, run_episodes
+from lgp_minimal.agents import hold_angle, returns_summary, run_episodes
+from lgp_minimal.recipes import cem_config
 from lgp_minimal.results import EXPERIMENTS_DIR, experiment_markdown, load_record, save_result
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
 
@@ -28,7 +29,9 @@ def test_run_episodes_uses_the_budget_and_seeds_each_episode():
     assert again[0]["return"] == runs[0]["return"]            # episode 0 has seed 0 every time
     mean, std, returns = returns_summary(runs)
     assert mean == pytest.approx(returns.mean()) and std == pytest.approx(returns.std())
-    assert mpc_settings(budget, candidates=7)["candidates"] == 7
+    fewer = run_episodes(env, model, reward, budget, episodes=1, config=cem_config(budget).replace(candidates=7, elites=2))
+    assert fewer[0]["return"] != runs[0]["return"]            # the config reaches the planner
+    assert cem_config(budget).candidates == budget.cem_candidates
     with pytest.raises(ValueError, match="episodes must be at least 1"):
         run_episodes(env, model, reward, budget, episodes=0)
 

@@ -1,18 +1,38 @@
 import pytest
 import torch
 
-from lgp_minimal.planning import cem, expected_saturating_reward
+from lgp_minimal.planning import CEMConfig, cem, cem_refit, expected_saturating_reward
 
 
 def test_cem_finds_a_known_optimum():
     target = torch.tensor([[0.5], [-1.0], [1.5]], dtype=torch.float64)      # (H, A)
     objective = lambda a: -((a - target) ** 2).sum((1, 2))
-    history = []
-    plan = cem(objective, horizon=3, action_dim=1, action_bounds=(-2.0, 2.0), iterations=15,
-               candidates=300, elites=30, seed=0, history=history)
+    trace = []
+    plan = cem(objective, CEMConfig(horizon=3, iterations=15, candidates=300, elites=30),
+               action_dim=1, action_bounds=(-2.0, 2.0), seed=0, trace=trace)
     assert plan.shape == (3, 1)
     torch.testing.assert_close(plan, target, atol=0.05, rtol=0)
-    assert history[-1] > history[0]
+    assert len(trace) == 15 and trace[-1].elite_return > trace[0].elite_return
+
+
+def test_the_trace_records_algorithm_1_iteration_by_iteration():
+    objective = lambda a: -(a - 0.4).square().sum((1, 2))
+    config = CEMConfig(horizon=4, iterations=3, candidates=40, elites=6)
+    trace = []
+    plan = cem(objective, config, 2, (-1.0, 1.0), seed=5, trace=trace)
+    torch.testing.assert_close(trace[0].sample_mean, torch.zeros(4, 2, dtype=torch.float64))
+    torch.testing.assert_close(trace[0].sample_std, torch.ones(4, 2, dtype=torch.float64))
+    for i, it in enumerate(trace):
+        assert it.candidates.shape == (40, 4, 2) and it.returns.shape == (40,) and it.elites.shape == (6,)
+        torch.testing.assert_close(it.returns, objective(it.candidates), rtol=0, atol=0)
+        # lines 5-7: the elites are the K best, and f_i is refitted to them (Eq. 4.7.5)
+        assert it.returns[it.elites].min() >= it.returns.topk(6).values.min()
+        mean, std = cem_refit(it.candidates, it.returns, 6)
+        torch.testing.assert_close(it.elite_mean, mean, rtol=0, atol=0)
+        torch.testing.assert_close(it.elite_std, std, rtol=0, atol=0)
+        if i:                                              # f_i samples the next iteration
+            assert it.sample_mean is trace[i - 1].elite_mean
+    torch.testing.assert_close(plan, trace[-1].elite_mean, rtol=0, atol=0)
 
 
 def test_cem_respects_the_bounds_and_is_deterministic_per_seed():
@@ -21,20 +41,28 @@ def test_cem_respects_the_bounds_and_is_deterministic_per_seed():
     def objective(a):
         seen.append(a)
         return a.sum((1, 2))                                                # optimum beyond +1
-    plan = cem(objective, 4, 2, (-1.0, 1.0), iterations=5, candidates=50, elites=5, seed=1)
+    config = CEMConfig(horizon=4, iterations=5, candidates=50, elites=5)
+    plan = cem(objective, config, 2, (-1.0, 1.0), seed=1)
     assert all(a.min() >= -1 and a.max() <= 1 for a in seen)
     assert plan.min() > 0.9
-    again = cem(lambda a: a.sum((1, 2)), 4, 2, (-1.0, 1.0), 5, 50, 5, seed=1)
+    again = cem(lambda a: a.sum((1, 2)), config, 2, (-1.0, 1.0), seed=1)
     torch.testing.assert_close(plan, again, rtol=0, atol=0)
 
 
 def test_cem_bad_arguments():
-    with pytest.raises(ValueError, match="elites"):
-        cem(lambda a: a.sum((1, 2)), 2, 1, (-1, 1), 3, 10, 20)
+    with pytest.raises(ValueError, match="elites <= candidates"):
+        CEMConfig(2, 3, 10, 20)
+    with pytest.raises(ValueError, match="CEMConfig.horizon must be a positive integer"):
+        CEMConfig(0, 3, 10, 5)
+    with pytest.raises(ValueError, match="CEMConfig.candidates must be a positive integer"):
+        CEMConfig(2, 3, 10.0, 5)
+    config = CEMConfig(2, 3, 10, 5)
     with pytest.raises(ValueError, match="low < high"):
-        cem(lambda a: a.sum((1, 2)), 2, 1, (1, -1), 3, 10, 5)
+        cem(lambda a: a.sum((1, 2)), config, 1, (1, -1))
     with pytest.raises(ValueError, match="returns"):
-        cem(lambda a: a.sum(), 2, 1, (-1, 1), 3, 10, 5)
+        cem(lambda a: a.sum(), config, 1, (-1, 1))
+    with pytest.raises(TypeError, match="config must be a CEMConfig"):
+        cem(lambda a: a.sum((1, 2)), dict(horizon=2, iterations=3, candidates=10, elites=5), 1, (-1, 1))
 
 
 def test_expected_saturating_reward_matches_monte_carlo():
@@ -50,17 +78,3 @@ def test_expected_saturating_reward_matches_monte_carlo():
     assert abs(value - r.mean()) < 4 * r.std() / 400_000**0.5
     at_mean = expected_saturating_reward(mean[None], torch.zeros(1, 3, 3, dtype=torch.float64), target, W)
     torch.testing.assert_close(at_mean[0], torch.exp(-0.5 * (mean - target) @ W @ (mean - target)))
-
-
-def test_cem_init_mean_shifts_the_first_sampling_distribution():
-    # one iteration with every candidate an elite: the plan is the mean of f_0's samples, so with the
-    # same seed (and no clipping) a warm start moves the plan by exactly the initial mean
-    init = torch.tensor([[0.7], [-0.3], [1.1]], dtype=torch.float64)
-    objective = lambda a: -a.square().sum((1, 2))
-    cold = cem(objective, 3, 1, (-10.0, 10.0), iterations=1, candidates=50, elites=50, seed=3)
-    warm = cem(objective, 3, 1, (-10.0, 10.0), iterations=1, candidates=50, elites=50, seed=3, init_mean=init)
-    torch.testing.assert_close(warm - cold, init, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match="init_mean"):
-        cem(objective, 3, 1, (-1, 1), 1, 10, 5, init_mean=torch.zeros(2, 1))
-    with pytest.raises(ValueError, match="init_mean"):
-        cem(objective, 3, 1, (-1, 1), 1, 10, 5, init_mean=torch.full((3, 1), float("nan")))
