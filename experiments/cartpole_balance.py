@@ -27,12 +27,12 @@ import gymnasium
 import numpy as np
 import torch
 
-import lgp_minimal.envs  # noqa: F401  (registers the environments)
+from lgp_minimal.envs import angle_normalize  # (importing envs registers the environments)
 from lgp_minimal import get_device
 from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent
 from lgp_minimal.control import mpc_episode, on_policy_mpc
 from lgp_minimal.latent_training import ACTION_REPEAT
-from lgp_minimal.recipes import cem_config, physical_gp_recipe
+from lgp_minimal.recipes import cem_config, joint_recipe, physical_gp_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
@@ -44,7 +44,7 @@ STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
 
 def steps_up(run: dict) -> int:
     """Model steps from the start until |theta| first reaches 0.5 rad (all of them if never)."""
-    theta = np.angle(np.exp(1j * run["states"][1:, 2]))
+    theta = angle_normalize(run["states"][1:, 2])
     down = np.flatnonzero(np.abs(theta) >= 0.5)
     return int(down[0]) if len(down) else len(theta)
 
@@ -61,7 +61,7 @@ def measure(budget) -> list[dict]:
     runs = {"CEM on the simulator": episode(TrueDynamics(env, action_repeat=REPEAT), step_reward)}
     physical = get_model(physical_gp_recipe(CARTPOLE, budget, REPEAT), progress=False).model
     runs["physical GP, random data"] = episode(physical, step_reward)
-    agent = latent_agent(CARTPOLE, budget, budget.joint_seeds[0], device=device)
+    agent = latent_agent(joint_recipe(CARTPOLE, budget, budget.joint_seeds[0]), device=device)
     runs["latent GP (joint), random data"] = episode(agent.model, agent.reward)
     rounds = on_policy_mpc(env, copy.deepcopy(agent.model), agent.reward, rounds=budget.on_policy_rounds, steps=T,
                            config=config, refit_iterations=max(1, budget.dynamics_iterations // 3), seed=1,

@@ -25,7 +25,7 @@ import lgp_minimal.envs  # noqa: F401  (registers the environments)
 from lgp_minimal import get_device
 from lgp_minimal.agents import hold_angle, latent_agent, returns_summary, run_episodes
 from lgp_minimal.control import train_reward_model
-from lgp_minimal.recipes import refit_recipe
+from lgp_minimal.recipes import joint_recipe, refit_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 
@@ -38,7 +38,7 @@ def measure(budget) -> list[dict]:
     env = gymnasium.make(PENDULUM)
     rows = []
     for seed in budget.joint_seeds:
-        agent = latent_agent(PENDULUM, budget, seed, device=device)
+        agent = latent_agent(joint_recipe(PENDULUM, budget, seed), device=device)
         refit = get_model(refit_recipe(PENDULUM, budget, seed), progress=False).model
         std_reward, std_history = train_reward_model(agent.z, agent.actions, agent.rewards, seed=0,
                                                      standardize=True)

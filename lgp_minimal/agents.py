@@ -6,7 +6,7 @@ model they plan with; this module builds them the same way everywhere:
 - ``run_episodes``: ``episodes`` MPC episodes from the hanging start with the budget's CEM sizes
   (``recipes.cem_config``) and float32 mean propagation, episode e with seed e (the start's noise
   and the planner's samples), and ``returns_summary`` of them (mean, std, returns);
-- ``latent_agent``: the joint model of Section 5.7 for one seed (from the book's store, the cache
+- ``latent_agent``: the joint model of a Section 5.7 recipe (from the book's store, the cache
   or trained) with the thesis's reward MLP fitted on the encodings of its training sequences
   (Section 5.8), with Section 5.3's read-out of the physical state from its latent state
   (``LatentAgent.readout``), and ``hold_angle``: where an episode holds the pendulum (degrees
@@ -22,9 +22,10 @@ import torch
 from .budget import Budget
 from .control import MeanPropagation, mpc_episode, train_reward_model
 from .data import Rollouts
+from .envs import angle_normalize
 from .metrics import svr_regression_error
 from .planning import CEMConfig
-from .recipes import cem_config, joint_data, joint_recipe
+from .recipes import Recipe, cem_config, rollouts
 from .trained_models import Obtained, get_model
 
 
@@ -54,7 +55,7 @@ def returns_summary(runs: list[dict]) -> tuple[float, float, np.ndarray]:
 def hold_angle(run: dict, last: int = 20) -> float:
     """Degrees from upright at which an episode holds the pendulum: the mean wrapped angle of its
     last ``last`` steps."""
-    return float(np.degrees(np.angle(np.exp(1j * run["states"][-last:, 0]))).mean())
+    return float(np.degrees(angle_normalize(run["states"][-last:, 0])).mean())
 
 
 @dataclass
@@ -98,11 +99,14 @@ class LatentAgent:
         return rmse / flat(self.test.states).std(0)
 
 
-def latent_agent(env_id: str, budget: Budget, seed: int, device=None, reward_seed: int = 0) -> LatentAgent:
-    """The joint model of ``joint_recipe(env_id, budget, seed)`` and the thesis's reward MLP
-    fitted (seed ``reward_seed``) on the encodings of its training sequences."""
-    got = get_model(joint_recipe(env_id, budget, seed), device=device, progress=False)
-    train, _, test = joint_data(env_id, budget, progress=False)
+def latent_agent(recipe: Recipe, device=None, reward_seed: int = 0) -> LatentAgent:
+    """The joint model of ``recipe`` (e.g. ``recipes.joint_recipe(env_id, budget, seed)``) and the
+    thesis's reward MLP fitted (seed ``reward_seed``) on the encodings of its training sequences."""
+    if recipe.kind != "joint":
+        raise ValueError(f"latent_agent needs a joint model's recipe (recipes.joint_recipe), got "
+                         f"{recipe.name!r} of kind {recipe.kind!r}")
+    got = get_model(recipe, device=device, progress=False)
+    train, _, test = rollouts(recipe.config["data"], progress=False)
     z = got.model.encode_rollouts(train).numpy()
     actions = train.actions.reshape(-1, train.actions.shape[-1])
     reward, history = train_reward_model(z, actions, train.rewards.reshape(-1), seed=reward_seed)

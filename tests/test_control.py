@@ -7,8 +7,7 @@ import torch
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
 from lgp_minimal.control import MomentMatching, mpc_episode, planned_return, train_reward_model
 from lgp_minimal.planning import CEMConfig
-from lgp_minimal.data import collect_rollouts
-from lgp_minimal.dynamics import GPDynamics, transitions
+from lgp_minimal.testing import pendulum_gp_dynamics
 from lgp_minimal.envs import pendulum_reward
 from lgp_minimal.nets import RewardMLP
 
@@ -79,10 +78,7 @@ def test_planned_return_adds_the_rewards_of_the_states_before_each_step():
 
 @pytest.fixture(scope="module")
 def pendulum_gp():
-    data = collect_rollouts("lgp/Pendulum-v0", 15, 40, seed=0, cache=False, progress=False)
-    model = GPDynamics(3, 1)
-    model.fit(*transitions(data.states, data.actions), iterations=30, progress=False)
-    return model
+    return pendulum_gp_dynamics(15, 40)[0]
 
 
 def test_an_mpc_episode_runs_and_beats_doing_nothing(pendulum_gp):

@@ -7,14 +7,12 @@ from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.metrics import multistep_errors
 from lgp_minimal.propagation import mean_propagation
+from lgp_minimal.testing import pendulum_gp_dynamics
 
 
 @pytest.fixture(scope="module")
 def pendulum_model():
-    data = collect_rollouts("lgp/Pendulum-v0", 6, 25, seed=0, cache=False, progress=False)
-    model = GPDynamics(3, 1)
-    model.fit(*transitions(data.states, data.actions), iterations=30, progress=False)
-    return model, data
+    return pendulum_gp_dynamics(6, 25)
 
 
 def test_transitions_stack_rollouts():

@@ -4,53 +4,29 @@ import pytest
 import torch
 
 from lgp_minimal import GP, IdentityMean
-from lgp_minimal.data import collect_rollouts
-from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.propagation import (mean_propagation, moment_matching, moment_matching_propagation,
                                      monte_carlo_propagation)
+from lgp_minimal.testing import assert_moments_match, pendulum_gp_dynamics, random_belief, random_gp
 
 DT = torch.float64
-
-
-def random_gp(seed, N=40, D=3, E=2, mean=None):
-    g = torch.Generator().manual_seed(seed)
-    X = torch.randn(N, D, generator=g, dtype=DT)
-    Y = torch.stack([torch.sin(X @ torch.randn(D, generator=g, dtype=DT)) for _ in range(E)], -1)
-    if mean is not None:
-        Y = Y + X[:, :E]
-    return GP(X, Y, lengthscale=torch.rand(E, D, generator=g, dtype=DT) + 0.6,
-              outputscale=torch.rand(E, generator=g, dtype=DT) + 0.3, noise=0.01, mean=mean)
-
-
-def random_belief(seed, B, D, scale=0.4):
-    g = torch.Generator().manual_seed(seed)
-    m = 0.5 * torch.randn(B, D, generator=g, dtype=DT)
-    A = scale * torch.randn(B, D, D, generator=g, dtype=DT)
-    return m, A @ A.mT + 0.02 * torch.eye(D, dtype=DT)
-
-
-def monte_carlo_moments(gp, m, cov, n=200_000, seed=0):
-    """Law of total (co)variance over x ~ N(m, cov): the GPs are independent given x."""
-    g = torch.Generator().manual_seed(seed)
-    x = m + (torch.linalg.cholesky(cov) @ torch.randn(m.shape[0], n, generator=g, dtype=DT)).T
-    with torch.no_grad():
-        mu, var = gp.predict(x)
-    centred_x, centred_mu = x - x.mean(0), mu - mu.mean(0)
-    return (mu.mean(0), torch.cov(mu.T).reshape(mu.shape[1], -1) + torch.diag(var.mean(0)),
-            centred_x.T @ centred_mu / (n - 1), mu.std(0) / np.sqrt(n))
 
 
 @pytest.mark.parametrize("D, E, mean", [(1, 1, None), (3, 2, None), (5, 3, None), (4, 3, "identity")])
 def test_agrees_with_monte_carlo(D, E, mean):
     gp = random_gp(D * 10 + E, D=D, E=E, mean=IdentityMean(E) if mean else None)
     m, cov = random_belief(D, 2, D)
-    M, S, C = moment_matching(gp, m, cov)
-    assert M.shape == (2, E) and S.shape == (2, E, E) and C.shape == (2, D, E)
-    for b in range(2):
-        Mmc, Smc, Cmc, se = monte_carlo_moments(gp, m[b], cov[b], seed=b)
-        assert torch.all((M[b] - Mmc).abs() < 5 * se + 1e-4)
-        torch.testing.assert_close(S[b], Smc, atol=0.01, rtol=0.02)
-        torch.testing.assert_close(C[b], Cmc, atol=0.01, rtol=0.02)
+    assert_moments_match(moment_matching, gp, m, cov)
+
+
+def test_the_moment_contract_catches_a_wrong_covariance():
+    gp = random_gp(7, D=2, E=2)
+    m, cov = random_belief(7, 1, 2)
+
+    def no_input_uncertainty(gp, mean, cov):               # forgets the spread of the input
+        M, S, C = moment_matching(gp, mean, torch.zeros_like(cov))
+        return M, S, C
+    with pytest.raises(AssertionError, match="belief 0"):
+        assert_moments_match(no_input_uncertainty, gp, m, cov, n=50_000)
 
 
 def test_one_dimensional_quadrature():
@@ -105,9 +81,7 @@ def test_gradcheck_in_the_input_moments():
 
 
 def test_propagation_matches_monte_carlo_and_mean_propagation():
-    data = collect_rollouts("lgp/Pendulum-v0", 4, 20, seed=0, cache=False, progress=False)
-    model = GPDynamics(3, 1)
-    model.fit(*transitions(data.states, data.actions), iterations=30, progress=False)
+    model, data = pendulum_gp_dynamics(4, 20)
     s0 = torch.as_tensor(data.states[:2, 0], dtype=DT)
     actions = torch.as_tensor(data.actions[:2, :5], dtype=DT)
     cov0 = 1e-3 * torch.eye(3, dtype=DT).expand(2, 3, 3)
