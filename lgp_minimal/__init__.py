@@ -1,7 +1,22 @@
-"""lgp_minimal: the reference library of the lgp textbook companion.
+"""lgp_minimal: the reference library of the lgp textbook companion (Bosch, 2019).
 
-Gaussian processes (kernels, gp, linalg), budgets, exercises and the book build. Modules map to
-thesis sections (Bosch, 2019); see docs/chapters.md for the chapter map. Importing has no side effects.
+The modules, by what they are (docs/library.md has one line per module, docs/chapters.md the
+chapter map):
+
+- numerics: ``kernels``, ``linalg``, ``mll``, ``priors``, ``gp`` (exact GPs and their frozen
+  ``Posterior``), ``moment_matching``, ``propagation``, ``nets``, ``autoencoders``, ``objectives``,
+  ``metrics``;
+- models: ``dynamics`` (GP dynamics on states), ``latent_model`` (encoder, latent GP dynamics,
+  decoder), ``latent_training``, ``representation``, ``true_dynamics``;
+- planning: ``planning`` (CEM), ``control`` (reward model, MPC), ``agents``;
+- world: ``envs``, ``rendering``, ``data``;
+- artefacts: ``budget``, ``recipes`` (a budget's models and settings), ``trained_models``,
+  ``store``, ``checkpoint``, ``files``, ``results``, ``progress``;
+- ``testing``: shared test helpers, for the tests and for extending the library;
+- ``teaching``: the book build, the offline site, the chapters' figure helpers, the exercises and
+  grading; nothing above imports it.
+
+Importing has no side effects.
 """
 from .budget import Budget, get_budget, get_device
 from .gp import GP, IdentityMean

@@ -13,10 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from .book import REPO_ROOT, build_book
 from .budget import BUDGETS, get_device
-from .exercise_generation import generate_exercises
 from .files import NotWritableError
+from .teaching.book import REPO_ROOT, build_book
+from .teaching.exercise_generation import generate_exercises
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "models":
         return models_command(args, parser)
     if args.command == "grade":
-        from .grading import grade, summary_table
+        from .teaching.grading import grade, summary_table
 
         try:
             rows = grade(args.submissions, args.solutions_dir, args.out, args.timeout)
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\none row per check: {args.out or args.submissions / 'grades.csv'}")
         return 0
     if args.command == "site-check":
-        from .site import check_site
+        from .teaching.site import check_site
 
         html_dir = args.build_dir / "html"
         if not (html_dir / "index.html").exists():
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def exercises_command(args, parser) -> int:
-    from .exercise_generation import STATUS_TEXT, exercise_status, start_exercise
+    from .teaching.exercise_generation import STATUS_TEXT, exercise_status, start_exercise
 
     if args.action == "start":
         if not args.chapter:

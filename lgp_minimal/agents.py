@@ -22,7 +22,6 @@ import torch
 from .budget import Budget
 from .control import MeanPropagation, mpc_episode, train_reward_model
 from .data import Rollouts
-from .envs import angle_normalize
 from .metrics import svr_regression_error
 from .planning import CEMConfig
 from .recipes import Recipe, cem_config, rollouts
@@ -55,7 +54,7 @@ def returns_summary(runs: list[dict]) -> tuple[float, float, np.ndarray]:
 def hold_angle(run: dict, last: int = 20) -> float:
     """Degrees from upright at which an episode holds the pendulum: the mean wrapped angle of its
     last ``last`` steps."""
-    return float(np.degrees(angle_normalize(run["states"][-last:, 0])).mean())
+    return float(np.degrees(np.angle(np.exp(1j * run["states"][-last:, 0]))).mean())
 
 
 @dataclass

@@ -179,9 +179,19 @@ def train_autoencoder(model: Autoencoder, train_obs, val_obs, *, epochs: int, ba
             observations are moved there for training; the model ends on the CPU, and the
             checkpoint and snapshots hold CPU tensors.
     Returns:
-        history: per-epoch ``train_loss``, ``train_reconstruction``, ``train_kl``, ``val_loss``,
-        ``val_reconstruction``, ``epoch_time_s``; ``best_epoch`` (1-based), ``best_val_loss``,
-        ``snapshots`` {epoch: encoder state dict}.
+        history, a dict (E = epochs; losses are per observation, Eq. 3.2.5 / 3.2.16):
+
+        | Key                     | Shape  | Description                                       |
+        |-------------------------|--------|---------------------------------------------------|
+        | ``train_loss``          | (E,)   | the training loss (reconstruction + beta KL)      |
+        | ``train_reconstruction``| (E,)   | its binary cross-entropy part                     |
+        | ``train_kl``            | (E,)   | its KL part (0 for an AE)                         |
+        | ``val_loss``            | (E,)   | the validation loss, fixed noise seed             |
+        | ``val_reconstruction``  | (E,)   | its binary cross-entropy part                     |
+        | ``epoch_time_s``        | (E,)   | seconds per epoch                                 |
+        | ``best_epoch``          | int    | the epoch (1-based) whose weights the model holds |
+        | ``best_val_loss``       | float  | its validation loss                               |
+        | ``snapshots``           | dict   | {epoch: encoder state dict} for ``snapshot_epochs``|
     """
     train_obs, val_obs = _check_training_args(train_obs, val_obs, epochs, batch_size, lr)
     device = torch.device("cpu" if device is None else device)

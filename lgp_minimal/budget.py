@@ -104,8 +104,8 @@ BUDGETS: dict[str, Budget] = {
         train_rollouts=100, val_rollouts=20, test_rollouts=20, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=300,
         ae_epochs=20, ae_batch_size=16, ae_width=8, ae_seeds=(1, 2),
-        # joint_epochs: 250 epochs take about 14 min per Pendulum model on 2 cores; with 150 the
-        # Fig. 5.20 headline (joint 10-step < separate 1-step) failed for seed 1 (chapter 5.7).
+        # joint_epochs: with 150, chapter 5.7's Fig. 5.20 headline (the joint model's 10-step error
+        # below the separate model's 1-step error) failed for seed 1; with 250 it holds for both.
         joint_sequences=100, joint_transitions=30, joint_epochs=250, gp_evidence=1000,
         joint_batch_size=256, joint_seeds=(1, 2),
         cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,

@@ -90,7 +90,7 @@ def planned_return(model, reward, s0: torch.Tensor, actions: torch.Tensor,
     """Predicted return of action sequences (J, H, A) from the belief s0 (S,) under mean
     propagation: sum_t r(s_t, a_t) with s_0 = s0 and s_1.. predicted (rewards of the state before
     each step, as the environments compute them). ``dtype``: of the GP's mean computation
-    (float32 is about 1.6 times faster and changes predictions by about 1e-5)."""
+    (float32 is faster and changes predictions by about 1e-5)."""
     J, H, _ = actions.shape
     start = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
     with torch.no_grad():
@@ -126,8 +126,8 @@ def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
 @dataclass(frozen=True)
 class MeanPropagation:
     """Plan with the return of the mean trajectory (Section 4.6.1, the thesis's planner).
-    ``dtype``: of the GP's mean computation (None: the model's float64; float32 is about 1.6
-    times faster and changes predictions by about 1e-5)."""
+    ``dtype``: of the GP's mean computation (None: the model's float64; float32 is faster and
+    changes predictions by about 1e-5)."""
 
     dtype: torch.dtype | None = None
 

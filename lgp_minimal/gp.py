@@ -5,16 +5,17 @@
 - Posterior mean and (co)variance, Eq. (3.3.11), with a deterministic mean function (Section 4.2).
 - Gamma hyperpriors, Eqs. (3.3.16)-(3.3.17), the signal-to-noise penalty, Eq. (5.4.1) (both in
   ``priors``), and a noise lower bound (Sections 5.4, 5.6).
-- A fast batched posterior mean (``predict_mean``) for planners that query thousands of inputs.
+- The fitted state as a frozen ``Posterior`` (``GP.posterior()``: inputs, hyperparameters, mean
+  function, Cholesky factor, alpha) that every prediction reads, with a fast batched posterior
+  mean (``predict_mean``) for planners that query thousands of inputs.
 
 Conventions: ``lengthscale`` (E, D), ``outputscale`` = sigma_f^2 (E,), ``noise`` = sigma_n^2 (E,),
 each stored through a softplus (``noise = noise_bound + softplus(raw)``). GP linear algebra is
 float64 by default. Shapes: N training points, M test points, D input and E output dimensions.
 
-Caching: the Cholesky factor and K^-1 (y - mu) are cached until the data (``set_data``) or a
-hyperparameter (any in-place update, e.g. an optimiser step) changes. They are reused only where
-no gradient is needed (under ``torch.no_grad()`` or with nothing requiring grad); otherwise
-``predict`` builds a differentiable graph.
+Reuse: without gradients (under ``torch.no_grad()``) the posterior is computed once and reused
+until the data (``set_data``) or a hyperparameter (any in-place update, e.g. an optimiser step)
+changes; with gradients, ``posterior()`` and ``predict`` build a differentiable graph.
 
 Thesis: Section 3.3 (Eqs. 3.3.11-3.3.17), Section 4.2, Section 5.4 (Eq. 5.4.1), Section 5.6.
 Chapters: book/03_3_gaussian_processes.ipynb, book/05_6_gp_dynamics_on_states.ipynb.

@@ -200,9 +200,22 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
         device: where to train (e.g. ``lgp_minimal.get_device()``; None: the CPU): the networks,
             the GP and the sequences move there; the returned model, its evidence and the
             checkpoint are on the CPU. Minibatch order and noise come from a CPU generator.
-    History: per epoch ``loss``, ``reconstruction``, ``mll_per_point`` (MLL objective),
-    ``val_one_step`` (1-step frame SSE on ``val``), ``gp_lr``, ``lengthscale`` (E, S + A),
-    ``outputscale`` (E,), ``noise`` (E,), ``epoch_time_s``; ``best_epoch``.
+    Returns:
+        the model (best epoch, on the CPU, its GP's evidence set) and its history, a dict
+        (T = epochs, E = S latent dimensions, one GP each):
+
+        | Key               | Shape          | Description                                      |
+        |-------------------|----------------|--------------------------------------------------|
+        | ``loss``          | (T,)           | the objective per training transition            |
+        | ``reconstruction``| (T,)           | term I of Eq. (4.4.15) (MLL objective)           |
+        | ``mll_per_point`` | (T,)           | term III per batch point (MLL objective)         |
+        | ``val_one_step``  | (T,)           | 1-step frame SSE on ``val`` (selects the epoch)  |
+        | ``gp_lr``         | (T,)           | the GP's learning rate, Eq. (5.7.1)              |
+        | ``lengthscale``   | (T, E, S + A)  | the GP hyperparameters after each epoch          |
+        | ``outputscale``   | (T, E)         |                                                  |
+        | ``noise``         | (T, E)         |                                                  |
+        | ``epoch_time_s``  | (T,)           | seconds per epoch                                |
+        | ``best_epoch``    | int            | the epoch (1-based) the model holds              |
     """
     if not isinstance(config, JointConfig):
         raise TypeError(f"config must be a JointConfig (e.g. recipes.joint_config(budget)), got "

@@ -3,7 +3,7 @@
 ``ExactMLL`` is one custom autograd function: the forward pass factors K + sigma_n^2 I once, the
 backward pass forms the gradient of every hyperparameter, the inputs and the targets from
 Ky^-1 and alpha = Ky^-1 (y - mu) in closed form, instead of differentiating through the Cholesky
-factorisation (about 4x faster than GPyTorch's Cholesky mode at N = 2000; benchmarks/mll_step.py).
+factorisation (benchmarks/mll_step.py times it against GPyTorch's Cholesky mode).
 
 Thesis: Sections 3.3.5 (Eq. 3.3.13) and 5.4. Shapes: N points, D inputs, E outputs.
 """

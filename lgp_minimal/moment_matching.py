@@ -88,39 +88,52 @@ def _moments_chunk(X, beta, W, ls2, sf2, m, Sigma, buffer=None):
     ``buffer`` (>= b, N, N), if given, receives the Q blocks (no autograd through it)."""
     b, D = m.shape
     E, N = beta.shape
+    # nu_i = x_i - m
     nu = X[None] - m[:, None]                                                 # (b, N, D)
     eye = torch.eye(D, dtype=X.dtype)
     # ----- mean and input-output covariance
-    SL = Sigma[:, None] + torch.diag_embed(ls2)[None]                          # (b, E, D, D) Sigma + Lambda_a
+    # Sigma + Lambda_a and its Cholesky factor
+    SL = Sigma[:, None] + torch.diag_embed(ls2)[None]                          # (b, E, D, D)
     Lc = torch.linalg.cholesky(SL)
-    sol = torch.cholesky_solve(nu[:, None].mT.expand(b, E, D, N), Lc)          # (b, E, D, N) (Sigma+Lambda)^-1 nu^T
+    # (Sigma + Lambda_a)^-1 nu_i for every i, and the quadratic form nu_i^T (Sigma + Lambda_a)^-1 nu_i
+    sol = torch.cholesky_solve(nu[:, None].mT.expand(b, E, D, N), Lc)          # (b, E, D, N)
     quad = (nu[:, None].mT * sol).sum(-2)                                      # (b, E, N)
-    # |Sigma Lambda^-1 + I| = |Sigma + Lambda| / |Lambda|
+    # log |Sigma Lambda_a^-1 + I| = log |Sigma + Lambda_a| - log |Lambda_a|
     logdet = 2 * torch.log(torch.diagonal(Lc, dim1=-2, dim2=-1)).sum(-1) - torch.log(ls2).sum(-1)
+    # q_ai = sf2_a |Sigma Lambda_a^-1 + I|^(-1/2) exp(-1/2 nu_i^T (Sigma + Lambda_a)^-1 nu_i)
     q = sf2[:, None] * torch.exp(-0.5 * quad - 0.5 * logdet[..., None])         # (b, E, N)
     bq = beta * q                                                              # (b, E, N)
+    # mu_a = sum_i beta_ai q_ai
     M = bq.sum(-1)                                                             # (b, E)
+    # cov[x, f_a] = Sigma (Sigma + Lambda_a)^-1 sum_i beta_ai q_ai nu_i
     C = Sigma @ (sol @ bq.unsqueeze(-1)).squeeze(-1).mT                        # (b, D, E)
     # ----- second moments, pair by pair (a <= b)
-    iLam = 1.0 / ls2                                                           # (E, D)
+    iLam = 1.0 / ls2                                                           # (E, D) Lambda^-1
+    # log k_a(x_i, m) = log sf2_a - 1/2 nu_i^T Lambda_a^-1 nu_i
     log_k = torch.log(sf2)[:, None] - 0.5 * (nu[:, None] ** 2 * iLam[None, :, None]).sum(-1)  # (b, E, N)
     S = M.new_zeros(b, E, E)
     for a in range(E):
         for c in range(a, E):
+            # R_ac = Sigma (Lambda_a^-1 + Lambda_c^-1) + I and T = R_ac^-1 Sigma (symmetric)
             R = Sigma * (iLam[a] + iLam[c])[None, None, :] + eye               # (b, D, D)
-            T = torch.linalg.solve(R, Sigma)                                   # R^-1 Sigma, symmetric
+            T = torch.linalg.solve(R, Sigma)
             T = 0.5 * (T + T.mT)
+            # z_ij = a_i + b_j with a_i = Lambda_a^-1 nu_i, b_j = Lambda_c^-1 nu_j, so
+            # 1/2 z_ij^T T z_ij = 1/2 a_i^T T a_i + 1/2 b_j^T T b_j + a_i^T T b_j
             za, zc = nu * iLam[a], nu * iLam[c]                                # (b, N, D)
             zaT = za @ T                                                       # (b, N, D)
+            # log Q_ac,ij = u_i + w_j + a_i^T T b_j, the part of i with -1/2 log |R_ac|
             u = log_k[:, a] + 0.5 * (zaT * za).sum(-1) - 0.5 * torch.logdet(R)[:, None]  # (b, N)
             w = log_k[:, c] + 0.5 * ((zc @ T) * zc).sum(-1)                    # (b, N)
+            # [a_i^T T, u_i, 1] . [b_j, 1, w_j] = log Q_ac,ij: one matmul for all i, j
             left = torch.cat([zaT, u[..., None], torch.ones_like(u[..., None])], -1)
             right = torch.cat([zc, torch.ones_like(w[..., None]), w[..., None]], -1)
             if buffer is None:
                 Q = torch.bmm(left, right.mT).exp_()                           # (b, N, N) Q_ac
             else:
                 Q = torch.bmm(left, right.mT, out=buffer[:b]).exp_()
-            weighted = Q.reshape(b, N * N) @ W[a, c]                           # (b,) sum Q o W
+            # S_ac = sum_ij Q_ij W_ij - mu_a mu_c (+ sf2_a when a = c; W holds the - Ky^-1 term)
+            weighted = Q.reshape(b, N * N) @ W[a, c]                           # (b,)
             value = weighted - M[:, a] * M[:, c] + (sf2[a] if a == c else 0.0)
             S[:, a, c] = value
             S[:, c, a] = value

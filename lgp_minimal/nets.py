@@ -9,8 +9,8 @@ upsamples with transposed convolutions of kernels 5, 5, 6, 6 and stride 2 (1 -> 
 Eq. (3.2.5).
 
 ``width`` scales every channel count: 32 is the thesis's network (channels 32/64/128/256, a
-1024-feature bottleneck); the ``cpu`` budget uses 16 (a quarter of the multiply-adds) so a chapter
-trains in minutes on a laptop.
+1024-feature bottleneck); the smaller budgets use narrower networks (``Budget.ae_width``; halving
+the width quarters the multiply-adds), so that a chapter trains in minutes on a laptop.
 """
 from __future__ import annotations
 

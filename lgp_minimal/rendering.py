@@ -1,7 +1,7 @@
 """Vectorised renderers for Pendulum and CartPole frames, drawn the way gymnasium draws them.
 
-Gymnasium draws each frame with pygame on a 500x500 (Pendulum) or 600x400 (CartPole) canvas;
-resizing that to 64x64 costs about 4 ms a frame. Here the same shapes, in the same world
+Gymnasium draws each frame with pygame on a 500x500 (Pendulum) or 600x400 (CartPole) canvas and
+would then have to resize it to 64x64, one frame at a time. Here the same shapes, in the same world
 coordinates, colours and drawing order, are evaluated as signed distance fields directly on the
 target pixel grid, for a whole batch of states at once. A pixel's coverage of a shape is
 clip(1/2 - d, 0, 1) with d the signed distance (in pixels) of its centre to the shape's edge,

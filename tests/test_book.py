@@ -61,7 +61,7 @@ def test_book_builds_the_gp_chapter(gp_build):
 def test_the_built_pages_read_offline(gp_build):
     """In headless Chromium with no name resolution: nothing from the internet, math typeset, the
     table of contents and previous / next links on every page; screenshots in the build folder."""
-    from lgp_minimal.site import check_site
+    from lgp_minimal.teaching.site import check_site
     tmp_path, _ = gp_build
     assert check_site(tmp_path / "html", tmp_path / "screenshots") == []
     assert (tmp_path / "screenshots" / "03_3_gaussian_processes.png").stat().st_size > 10_000
@@ -78,7 +78,7 @@ def test_verdicts_beside_the_thesis():
 
 
 def test_progress_text_keeps_each_bars_last_state():
-    from lgp_minimal.book import clean_progress_text
+    from lgp_minimal.teaching.book import clean_progress_text
     stream = nbformat.v4.new_output
     cell = nbformat.v4.new_code_cell("")
     cell.outputs = [stream("stream", name="stderr", text="\rfit:   0%| 0/5"),
@@ -130,7 +130,7 @@ def _bullets(text: str) -> list[str]:
 def test_every_chapter_has_the_shape_of_a_lesson(path):
     """Title with the thesis's section; what you will learn (3-5 points) and what to read first;
     at the end takeaways (3-5), exercises and further reading; no words of the project's process."""
-    from lgp_minimal.book import read_first
+    from lgp_minimal.teaching.book import read_first
     nb = nbformat.read(path, 4)
     markdown = [c.source for c in nb.cells if c.cell_type == "markdown"]
     first = markdown[0]
@@ -150,7 +150,7 @@ def test_every_chapter_has_the_shape_of_a_lesson(path):
 
 
 def test_the_introduction_lists_every_chapter_with_what_to_read_first():
-    from lgp_minimal.book import chapter_guide
+    from lgp_minimal.teaching.book import chapter_guide
     guide = chapter_guide()
     for path in CHAPTERS:
         assert f"`{path.stem}`" in guide

@@ -5,9 +5,9 @@ import nbformat
 import pytest
 import torch
 
-from lgp_minimal.exercises import (check_mll, check_posterior, check_rbf, generate_exercises,
-                                   make_exercise, strip_solutions)
 from lgp_minimal.kernels import rbf
+from lgp_minimal.teaching.exercise_generation import generate_exercises, make_exercise, strip_solutions
+from lgp_minimal.teaching.exercises import check_mll, check_posterior, check_rbf
 
 
 def test_strip_solutions_keeps_hints_and_indentation():
@@ -56,7 +56,7 @@ def test_generate_and_check_staleness(tmp_path):
 
 
 def test_regeneration_never_loses_a_students_answers(tmp_path):
-    from lgp_minimal.exercise_generation import exercise_status
+    from lgp_minimal.teaching.exercise_generation import exercise_status
     sol, exe = tmp_path / "solutions", tmp_path / "exercises"
     sol.mkdir()
     nbformat.write(_solution_nb(), sol / "a.ipynb")
@@ -79,7 +79,7 @@ def test_regeneration_never_loses_a_students_answers(tmp_path):
 
 
 def test_students_work_in_their_own_copies(tmp_path):
-    from lgp_minimal.exercise_generation import start_exercise
+    from lgp_minimal.teaching.exercise_generation import start_exercise
     sol, exe, work = tmp_path / "solutions", tmp_path / "exercises", tmp_path / "work"
     sol.mkdir()
     nbformat.write(_solution_nb(), sol / "03_3_gp.ipynb")
@@ -166,7 +166,7 @@ def test_environment_checkers_accept_the_library_and_explain_mistakes():
 
     from lgp_minimal.data import stack_frames
     from lgp_minimal.envs import cartpole_reward
-    from lgp_minimal.exercises import check_cartpole_reward, check_stack_frames
+    from lgp_minimal.teaching.exercises import check_cartpole_reward, check_stack_frames
     check_stack_frames(lambda f: stack_frames(f / 255.0))
     check_cartpole_reward(cartpole_reward)
     with pytest.raises(AssertionError, match="wrong order"):
@@ -187,8 +187,9 @@ def test_dynamics_checkers_accept_the_library_and_explain_mistakes():
     import torch
 
     from lgp_minimal.dynamics import GPDynamics
-    from lgp_minimal.exercises import _zero_mean_prediction, check_dynamics_mean, check_mean_propagation
     from lgp_minimal.propagation import mean_propagation
+    from lgp_minimal.teaching.exercises import check_dynamics_mean, check_mean_propagation
+    from lgp_minimal.teaching.exercises.gp_dynamics_on_states import zero_mean_prediction
 
     def library_mean(S, A, S_next, states, actions, lengthscale, outputscale, noise):
         model = GPDynamics(S.shape[1], A.shape[1], noise_bound=0.0)
@@ -202,7 +203,7 @@ def test_dynamics_checkers_accept_the_library_and_explain_mistakes():
 
     check_dynamics_mean(library_mean)
     check_mean_propagation(lambda predict, s0, actions: mean_propagation(Wrap(predict), s0, actions))
-    zero_mean = lambda S, A, S2, s, a, l, o, n: _zero_mean_prediction(
+    zero_mean = lambda S, A, S2, s, a, l, o, n: zero_mean_prediction(
         S, A, S2, s, a, dict(lengthscale=l, outputscale=o, noise=n))
     with pytest.raises(AssertionError, match="identity mean is missing"):
         check_dynamics_mean(zero_mean)
@@ -217,7 +218,7 @@ def test_dynamics_checkers_accept_the_library_and_explain_mistakes():
 def test_mm_checker_accepts_the_library_and_explains_mistakes():
     import torch
 
-    from lgp_minimal.exercises import check_mm_mean
+    from lgp_minimal.teaching.exercises import check_mm_mean
 
     def closed(X, beta, l, sf2, m, S, lam=lambda l: l**2, det=True):
         Lam = torch.diag(lam(l))
@@ -237,7 +238,7 @@ def test_vae_checkers_accept_the_library_and_explain_mistakes():
     import torch.nn.functional as F
 
     from lgp_minimal.autoencoders import gaussian_kl
-    from lgp_minimal.exercises import check_reparametrize, check_vae_loss
+    from lgp_minimal.teaching.exercises import check_reparametrize, check_vae_loss
 
     check_reparametrize(lambda m, lv, eps: m + torch.exp(0.5 * lv) * eps)
     with pytest.raises(AssertionError, match="variance exp\\(logvar\\)"):
@@ -259,7 +260,7 @@ def test_vae_checkers_accept_the_library_and_explain_mistakes():
 
 
 def test_latent_checkers_accept_the_library_and_explain_mistakes():
-    from lgp_minimal.exercises import check_logistic_lr, check_sod_terms
+    from lgp_minimal.teaching.exercises import check_logistic_lr, check_sod_terms
     from lgp_minimal.objectives import (batch_mll, gaussian_entropy, gaussian_log_likelihood,
                                         logistic_lr)
 
@@ -284,7 +285,7 @@ def test_latent_checkers_accept_the_library_and_explain_mistakes():
 def test_planning_checkers_accept_the_library_and_explain_mistakes():
     import numpy as np
 
-    from lgp_minimal.exercises import check_cem_refit, check_mpc_loop
+    from lgp_minimal.teaching.exercises import check_cem_refit, check_mpc_loop
     from lgp_minimal.planning import cem_refit
 
     check_cem_refit(cem_refit)
@@ -334,7 +335,7 @@ def test_an_answer_that_changes_its_inputs_cannot_pass():
 
 
 def test_classic_slips_are_named_and_the_worst_entry_reported():
-    from lgp_minimal.exercises import check_cem_refit
+    from lgp_minimal.teaching.exercises import check_cem_refit
     from lgp_minimal.planning import cem_refit
 
     def mll_without_noise(x, y, l, s, noise):
@@ -354,11 +355,11 @@ def test_classic_slips_are_named_and_the_worst_entry_reported():
 
 
 def test_a_failed_check_shows_one_line_and_no_checker_code():
-    from lgp_minimal.exercise_compare import CheckFailed
+    from lgp_minimal.teaching.exercises.compare import CheckFailed
     from lgp_minimal.planning import cem_refit
 
     with pytest.raises(CheckFailed) as failure:
-        from lgp_minimal.exercises import check_cem_refit
+        from lgp_minimal.teaching.exercises import check_cem_refit
         check_cem_refit(lambda a, r, K: cem_refit(a, -r, K))
     shown = failure.value._render_traceback_()          # what Jupyter prints instead of a traceback
     assert len(shown) == 1 and "lowest returns" in shown[0] and "topk" not in shown[0]
@@ -381,12 +382,12 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
     from lgp_minimal.control import planned_return
     from lgp_minimal.data import stack_frames
     from lgp_minimal.dynamics import transitions
-    from lgp_minimal.exercises import (check_image_errors, check_latent_mpc_action, check_plan_error,
-                                       check_reconstruction_error, check_reward_data, check_set_evidence,
-                                       check_svr_regression, check_update_evidence)
     from lgp_minimal.metrics import plan_error as reference_plan_error
     from lgp_minimal.metrics import svr_regression_error
     from lgp_minimal.planning import cem
+    from lgp_minimal.teaching.exercises import (check_image_errors, check_latent_mpc_action, check_plan_error,
+                                                check_reconstruction_error, check_reward_data, check_set_evidence,
+                                                check_svr_regression, check_update_evidence)
 
     # 5.5: the metrics of Section 5.3
     check_reconstruction_error(lambda r, o: float((r - o).pow(2).flatten(1).sum(-1).mean()))

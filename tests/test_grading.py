@@ -7,8 +7,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from lgp_minimal.exercise_generation import make_exercise
-from lgp_minimal.grading import grade, summary_table
+from lgp_minimal.teaching.exercise_generation import make_exercise
+from lgp_minimal.teaching.grading import grade, summary_table
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,7 +10,7 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from lgp_minimal.exercises import generate_exercises
+from lgp_minimal.teaching.exercise_generation import generate_exercises
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted(p for d in ("book", "solutions", "exercises") for p in (ROOT / d).glob("*.ipynb"))

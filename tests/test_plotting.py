@@ -5,7 +5,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import pytest
 
-from lgp_minimal.plotting import slider_figure
+from lgp_minimal.teaching.plotting import slider_figure
 
 matplotlib.use("Agg")
 
@@ -49,7 +49,7 @@ def test_draw_must_return_a_figure():
 def test_animation_html_needs_nothing_from_the_internet():
     from matplotlib import animation
 
-    from lgp_minimal.plotting import animation_html
+    from lgp_minimal.teaching.plotting import animation_html
 
     fig, ax = plt.subplots()
     image = ax.imshow([[0, 1], [1, 0]])

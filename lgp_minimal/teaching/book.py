@@ -29,12 +29,12 @@ from typing import Callable
 import nbformat
 from tqdm import tqdm
 
-from .budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
-from .files import ensure_writable
-from .progress import PROGRESS_ENV_VAR
-from .results import RESULTS_ENV_VAR, load_results, verdict
+from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
+from ..files import ensure_writable
+from ..progress import PROGRESS_ENV_VAR
+from ..results import RESULTS_ENV_VAR, load_results, verdict
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
 # 2-core laptop CPU), shown in the introduction's reading order until the reader builds the book
 REFERENCE_TIMES = REPO_ROOT / "docs" / "chapter_times_cpu.json"

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import nbformat
 
+from ..results import load_results
 from .book import chapter_title, summary_tables
-from .results import load_results
 
 PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
          ("Chapter 4: the method", ("04",)), ("Chapter 5: experiments", ("05",)),

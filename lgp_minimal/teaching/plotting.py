@@ -75,5 +75,5 @@ def animation_html(anim) -> str:
     for icon, text in _ANIMATION_ICONS.items():
         page = page.replace(f'<i class="{icon}"></i>', f'<span style="font-size: 1.1em">{text}</span>')
     if "https://" in page or '<i class="fa' in page:
-        raise RuntimeError("matplotlib's animation HTML changed; update plotting.animation_html")
+        raise RuntimeError("matplotlib's animation HTML changed; update lgp_minimal.teaching.plotting.animation_html")
     return page

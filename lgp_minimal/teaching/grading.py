@@ -90,7 +90,7 @@ def _run(nb: nbformat.NotebookNode, cwd: Path, timeout: int) -> nbformat.Noteboo
 
     from nbclient import NotebookClient
 
-    from .budget import BUDGET_ENV_VAR
+    from ..budget import BUDGET_ENV_VAR
 
     env = dict(os.environ)
     env.setdefault(BUDGET_ENV_VAR, "ci")              # the checks need no more than the ci sizes

@@ -63,8 +63,8 @@ def _tensor(name: str, value) -> torch.Tensor:
     return value.to(DT)
 
 
-def _compare(what: str, got, expected: torch.Tensor, case: str, rtol=1e-6, atol=1e-8,
-             diagnoses: dict[str, torch.Tensor] | None = None) -> float:
+def compare(what: str, got, expected: torch.Tensor, case: str, rtol=1e-6, atol=1e-8,
+            diagnoses: dict[str, torch.Tensor] | None = None) -> float:
     """Raise an AssertionError that says what differs; return the max abs error otherwise."""
     got = _tensor(what, got)
     if got.shape != expected.shape:
@@ -89,7 +89,7 @@ def _compare(what: str, got, expected: torch.Tensor, case: str, rtol=1e-6, atol=
     return err.max().item()
 
 
-def _compare_grads(what: str, got_loss, expected_loss, wrt: dict, case: str, rtol=1e-6, atol=1e-8):
+def compare_grads(what: str, got_loss, expected_loss, wrt: dict, case: str, rtol=1e-6, atol=1e-8):
     """Compare d(sum of loss)/d(each tensor in wrt) for the student's and the library's loss."""
     names = list(wrt)
     if not (isinstance(got_loss, torch.Tensor) and got_loss.requires_grad):
@@ -100,4 +100,4 @@ def _compare_grads(what: str, got_loss, expected_loss, wrt: dict, case: str, rto
     for n, a, b in zip(names, g_got, g_exp):
         if a is None:
             raise CheckFailed(f"the gradient of {what} does not reach {n}")
-        _compare(f"the gradient of {what} with respect to {n}", a, b, case, rtol=rtol, atol=atol)
+        compare(f"the gradient of {what} with respect to {n}", a, b, case, rtol=rtol, atol=atol)

@@ -1,5 +1,5 @@
 """Exercise checkers for planning and control (Section 4.7): the CEM refit of Eq. (4.7.5) and the
-MPC loop of Section 4.7.3. Re-exported by ``lgp_minimal.exercises``."""
+MPC loop of Section 4.7.3 (exercises/04_7_planning_and_control_exercises.ipynb)."""
 from __future__ import annotations
 
 from typing import Callable
@@ -7,13 +7,13 @@ from typing import Callable
 import numpy as np
 import torch
 
-from .exercise_compare import DT, CheckFailed, _compare, call_student
+from .compare import DT, CheckFailed, call_student, compare
 
 
 def check_cem_refit(student_refit: Callable, n_cases: int = 10, seed: int = 12) -> None:
     """Check ``student_refit(actions (J, H, A), returns (J,), K) -> (mean (H, A), std (H, A))``
     against ``planning.cem_refit`` (Eq. 4.7.5 on the K highest returns)."""
-    from .planning import cem_refit
+    from ...planning import cem_refit
 
     g = torch.Generator().manual_seed(seed)
     for _ in range(n_cases):
@@ -29,18 +29,18 @@ def check_cem_refit(student_refit: Callable, n_cases: int = 10, seed: int = 12) 
         case = f"J={J}, H={H}, A={A}, K={K}"
         worst = actions[torch.topk(-returns, K).indices]
         top = actions[torch.topk(returns, K).indices]
-        _compare("the new mean", got[0], mean, case,
-                 diagnoses={"the K lowest returns are kept instead of the highest": worst.mean(0),
-                            "all J candidates are averaged instead of the K elites": actions.mean(0),
-                            "K - 1 elites are kept instead of K (an off-by-one)":
-                                actions[torch.topk(returns, K - 1).indices].mean(0),
-                            "K + 1 elites are kept instead of K (an off-by-one)":
-                                actions[torch.topk(returns, min(K + 1, J)).indices].mean(0)})
-        _compare("the new standard deviation", got[1], std, case,
-                 diagnoses={"the unbiased 1 / (K - 1) estimate is used (Eq. 4.7.5 has 1 / K)": top.std(0),
-                            "the variance is returned instead of the standard deviation": std**2,
-                            "the K lowest returns are kept instead of the highest": worst.std(0, unbiased=False),
-                            "all J candidates are used instead of the K elites": actions.std(0, unbiased=False)})
+        compare("the new mean", got[0], mean, case,
+                diagnoses={"the K lowest returns are kept instead of the highest": worst.mean(0),
+                           "all J candidates are averaged instead of the K elites": actions.mean(0),
+                           "K - 1 elites are kept instead of K (an off-by-one)":
+                               actions[torch.topk(returns, K - 1).indices].mean(0),
+                           "K + 1 elites are kept instead of K (an off-by-one)":
+                               actions[torch.topk(returns, min(K + 1, J)).indices].mean(0)})
+        compare("the new standard deviation", got[1], std, case,
+                diagnoses={"the unbiased 1 / (K - 1) estimate is used (Eq. 4.7.5 has 1 / K)": top.std(0),
+                           "the variance is returned instead of the standard deviation": std**2,
+                           "the K lowest returns are kept instead of the highest": worst.std(0, unbiased=False),
+                           "all J candidates are used instead of the K elites": actions.std(0, unbiased=False)})
     print(f"check_cem_refit: mean and standard deviation correct on {n_cases} random cases")
 
 
@@ -51,10 +51,10 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
     first action and record the physical state and reward. Compared with ``control.mpc_episode``."""
     import gymnasium
 
-    from . import envs  # noqa: F401  (registers the environments)
-    from .control import mpc_episode, planned_return
-    from .planning import CEMConfig, cem
-    from .true_dynamics import TrueDynamics, observed_reward
+    from ... import envs  # noqa: F401  (registers the environments)
+    from ...control import mpc_episode, planned_return
+    from ...planning import CEMConfig, cem
+    from ...true_dynamics import TrueDynamics, observed_reward
 
     env = gymnasium.make("lgp/Pendulum-v0")
     model, reward = TrueDynamics(env), observed_reward(env)

@@ -1,0 +1,59 @@
+"""Checkers of the representation-learning exercises (Section 5.5,
+exercises/05_5_representation_learning_exercises.ipynb): the metrics of Section 5.3,
+``check_reconstruction_error``, ``check_svr_regression``."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from ...metrics import svr_regression_error
+from .compare import DT, call_student, compare
+from .fixtures import images
+
+
+def check_reconstruction_error(student_error: Callable, n_cases: int = 10, seed: int = 20) -> None:
+    """Check ``student_error(reconstructions (B, 6, 64, 64), observations (B, 6, 64, 64)) -> float``:
+    the squared error summed over the 6 x 64 x 64 values of an observation, averaged over the B
+    observations (Section 5.3, the scale of Tables 5.1 and 5.2)."""
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(n_cases):
+        B = int(torch.randint(2, 6, (1,), generator=g))
+        rec, obs = images(g, B, 6, 64, 64), images(g, B, 6, 64, 64)
+        per_obs = (rec - obs).pow(2).flatten(1).sum(-1)
+        expected = per_obs.mean().to(DT)
+        got = call_student(student_error, rec, obs)
+        got = torch.as_tensor(float(got), dtype=DT)
+        compare("the reconstruction error", got, expected, f"a batch of B={B} observations", rtol=1e-5,
+                diagnoses={"the squared error is averaged over the pixels too (a per-pixel mean; the "
+                           "thesis sums over the 6 x 64 x 64 values)": (rec - obs).pow(2).mean().to(DT),
+                           "the errors are summed over the batch instead of averaged": per_obs.sum().to(DT),
+                           "the square root is taken (an RMSE, not the squared error)": per_obs.sqrt().mean().to(DT)})
+    print(f"check_reconstruction_error: correct on {n_cases} random batches")
+
+
+def check_svr_regression(student_regression: Callable, n_cases: int = 3, seed: int = 21) -> None:
+    """Check ``student_regression(train_latents (N, J), train_states (N, S), test_latents (M, J),
+    test_states (M, S)) -> float`` against ``metrics.svr_regression_error``: one RBF SVR per state
+    dimension on standardised latents, the RMSE over test points and dimensions."""
+    from sklearn.svm import SVR
+
+    rng = np.random.default_rng(seed)
+    for _ in range(n_cases):
+        N, M, J, S = 80, 40, 3, 3
+        scale = rng.uniform(5, 50, size=J)                      # learned latents have any scale
+        z, zt = rng.normal(size=(N, J)) * scale, rng.normal(size=(M, J)) * scale
+        W = rng.normal(size=(J, S))
+        s, st = np.tanh(z / scale @ W), np.tanh(zt / scale @ W)
+        expected = svr_regression_error(z, s, zt, st, max_train=None)
+        got = float(call_student(student_regression, z, s, zt, st))
+        raw = np.stack([SVR().fit(z, s[:, d]).predict(zt) for d in range(S)], 1)
+        per_dim = svr_regression_error(z, s, zt, st, max_train=None, per_dimension=True)
+        compare("the regression error", torch.tensor(got, dtype=DT), torch.tensor(expected, dtype=DT),
+                f"N={N} train and M={M} test points, J={J} latent and S={S} state dimensions", rtol=1e-6,
+                diagnoses={"the latents are not standardised with the train statistics first (their "
+                           "scale is arbitrary)": torch.tensor(np.sqrt(((raw - st) ** 2).mean()), dtype=DT),
+                           "the RMSEs of the dimensions are averaged instead of one RMSE over all "
+                           "points and dimensions": torch.tensor(per_dim.mean(), dtype=DT)})
+    print(f"check_svr_regression: correct on {n_cases} random cases")
