@@ -35,9 +35,17 @@ from .propagation import mean_propagation, moment_matching_propagation
 def train_reward_model(states, actions, rewards, max_epochs: int = 500, batch_size: int = 256,
                        lr: float = 1e-3, val_fraction: float = 0.2, patience: int = 5, seed: int = 0,
                        hidden: int = 100, standardize: bool = False) -> tuple[RewardMLP, dict]:
-    """Fit r(s, a) on points (N, S), (N, A), (N,). Returns the model (best epoch) and its history
-    (``train_loss``, ``val_loss`` per epoch, in the rewards' units, ``best_epoch``).
-    ``standardize``: see the module docstring (False is the thesis's model)."""
+    """Fit r(s, a) on points (N, S), (N, A), (N,). ``standardize``: see the module docstring
+    (False is the thesis's model).
+
+    Returns the model (its best epoch's weights) and its history (T = epochs run):
+
+    | Key            | Shape | Description                                          |
+    |----------------|-------|------------------------------------------------------|
+    | ``train_loss`` | (T,)  | mean squared error on the training part, per epoch   |
+    | ``val_loss``   | (T,)  | on the held-out part (the rewards' units squared)    |
+    | ``best_epoch`` | int   | the epoch (1-based) whose weights the model holds    |
+    """
     S = torch.as_tensor(np.asarray(states), dtype=torch.float32)
     A = torch.as_tensor(np.asarray(actions), dtype=torch.float32)
     R = torch.as_tensor(np.asarray(rewards), dtype=torch.float32).reshape(-1)

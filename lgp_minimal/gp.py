@@ -425,9 +425,21 @@ class GP(nn.Module):
             callback: called (without gradients) at every recorded iteration; the values of the
                 dict it returns are recorded under their keys (e.g. a validation RMSE).
         Returns:
-            history with, per iteration (before its step): ``mll`` (T, E), ``loss`` (T,),
-            ``lengthscale`` (T, E, D), ``outputscale`` (T, E), ``noise`` (T, E) (numpy arrays),
-            and the final values as the last row.
+            history, numpy arrays with one row per iteration (before its step) and the final
+            values as the last row (T = iterations + 1):
+
+            | Key             | Shape     | Description                                         |
+            |-----------------|-----------|-----------------------------------------------------|
+            | ``mll``         | (T, E)    | Eq. (3.3.13) of each GP, summed over the N points   |
+            | ``loss``        | (T,)      | the minimised loss (see above)                      |
+            | ``lengthscale`` | (T, E, D) | the hyperparameters                                 |
+            | ``outputscale`` | (T, E)    |                                                     |
+            | ``noise``       | (T, E)    |                                                     |
+            | (callback keys) | (T, ...)  | what ``callback`` returned                          |
+
+        Raises:
+            FitDivergedError: the loss ended above where it started, or became NaN (the
+                hyperparameters are restored; usually ``lr`` is too large).
         """
         if not (isinstance(iterations, int) and iterations >= 1) or not (np.isfinite(lr) and lr > 0):
             raise ValueError(f"need an integer iterations >= 1 and a finite lr > 0, got "

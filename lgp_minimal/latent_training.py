@@ -91,7 +91,14 @@ def train_separate(env_id: str, autoencoder, iterations: int, rollouts: int = 15
     Adam steps (lr 0.1, Section 5.6's priors and penalty), recording the 1-step latent RMSE on 5
     further rollouts. ``action_repeat``: of those rollouts, i.e. the GP's time step (the
     autoencoder itself is unchanged; 3 compares with the CartPole joint model on its own terms).
-    Returns the model, the GP's history and the training rollouts.
+
+    Returns:
+
+    | Symbol   | Shape | Description                                                          |
+    |----------|-------|----------------------------------------------------------------------|
+    | model    | -     | the ``LatentGPDynamics``: the autoencoder's networks and the fitted GP |
+    | history  | dict  | ``GPDynamics.fit``'s, with ``val_rmse`` (T,) on the 5 further rollouts |
+    | rollouts | -     | the training rollouts (``Rollouts``)                                  |
     """
     data = collect_rollouts(env_id, rollouts + 5, length, seed=1000 + seed,
                             action_repeat=action_repeat, progress=progress)

@@ -39,9 +39,15 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
                     chunk: int | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Exact predictive moments of f(x) for x ~ N(mean (B, D), cov (B, D, D)).
 
-    Returns mean (B, E), covariance (B, E, E) of the latent f (plus sigma_n^2 on the diagonal
-    with ``noise=True``), and the input-output covariance cov[x, f(x)] (B, D, E).
-    Differentiable in ``mean`` and ``cov`` (the GP's hyperparameters are held fixed).
+    Returns:
+
+    | Symbol      | Shape      | Description                                                    |
+    |-------------|------------|----------------------------------------------------------------|
+    | mu          | (B, E)     | E[f(x)]                                                        |
+    | S           | (B, E, E)  | cov[f(x)] of the latent f (plus sigma_n^2 on the diagonal with ``noise=True``) |
+    | C           | (B, D, E)  | the input-output covariance cov[x, f(x)]                       |
+
+    ``cov`` must be symmetric positive semi-definite (else a ValueError). Differentiable in ``mean`` and ``cov`` (the GP's hyperparameters are held fixed).
     ``chunk`` inputs share one batched matmul of chunk x N x N entries (default: as many as fit
     in 2^23 entries, i.e. 8 at N = 1000 and 200 at N = 200).
     """

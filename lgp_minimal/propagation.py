@@ -75,7 +75,13 @@ def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: i
     each particle draws its next state from the GP's predictive at its own state (Chapter 6's
     alternative to moment matching).
 
-    Returns sample means (B, H, S), sample covariances (B, H, S, S) and particles (B, P, H, S).
+    Returns:
+
+    | Symbol    | Shape          | Description                                  |
+    |-----------|----------------|----------------------------------------------|
+    | means     | (B, H, S)      | the particles' sample means of s_1 .. s_H    |
+    | covs      | (B, H, S, S)   | their sample covariances                     |
+    | particles | (B, P, H, S)   | the P = ``n_samples`` particles themselves   |
     """
     gp = model.require_gp()
     g = torch.Generator().manual_seed(seed)

@@ -9,6 +9,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from lgp_minimal.__main__ import main
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -106,16 +108,28 @@ def test_book_reports_the_failing_chapter_and_cell(tmp_path):
     assert "FAILED: chapter 01_broken, cell 2" in proc.stdout and "boom" in proc.stdout
 
 
-def test_unknown_chapter_and_budget_are_clear_errors():
-    proc = run_cli("book", "--only", "no_such_chapter")
-    assert proc.returncode != 0 and "chapters are" in proc.stderr
-    proc = run_cli("book", "--budget", "huge")
-    assert proc.returncode != 0 and "invalid choice" in proc.stderr
+def cli_in_process(capsys, *args):
+    """The CLI's exit code, stdout and stderr, without starting a Python process."""
+    try:
+        code = main(list(args))
+    except SystemExit as exit_:
+        code = exit_.code
+    captured = capsys.readouterr()
+    if isinstance(code, str):                  # sys.exit(message): Python prints it, exit status 1
+        return 1, captured.out, captured.err + code
+    return code, captured.out, captured.err
 
 
-def test_exercises_check_command():
-    proc = run_cli("exercises", "--check")
-    assert proc.returncode == 0, proc.stdout
+def test_unknown_chapter_and_budget_are_clear_errors(capsys):
+    code, _, err = cli_in_process(capsys, "book", "--only", "no_such_chapter")
+    assert code != 0 and "chapters are" in err
+    code, _, err = cli_in_process(capsys, "book", "--budget", "huge")
+    assert code != 0 and "invalid choice" in err
+
+
+def test_exercises_check_command(capsys):
+    code, out, _ = cli_in_process(capsys, "exercises", "--check")
+    assert code == 0, out
 
 
 CHAPTERS = sorted((ROOT / "book").glob("*.ipynb"))

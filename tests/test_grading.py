@@ -1,16 +1,12 @@
 """Grading a class (`python -m lgp_minimal grade`): official checks, points, and no way around them."""
 import csv
-import subprocess
-import sys
-from pathlib import Path
 
 import nbformat
 import pytest
 
+from lgp_minimal.__main__ import main
 from lgp_minimal.teaching.exercise_generation import make_exercise
 from lgp_minimal.teaching.grading import grade, summary_table
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _solution():
@@ -50,7 +46,7 @@ def graded(tmp_path_factory):
         (subs / student).mkdir(parents=True)
         nbformat.write(nb, subs / student / "squares.ipynb")
     (subs / "solved" / "unknown.ipynb").write_text(nbformat.writes(nbformat.v4.new_notebook()))
-    rows = grade(subs, sol, timeout=5)
+    rows = grade(subs, sol, timeout=3)               # the hanging notebook is stopped after 3 s
     return subs, {(g.student, g.notebook, g.check): g for g in rows}, rows
 
 
@@ -84,7 +80,7 @@ def test_grades_csv_and_summary(graded):
     assert "| solved | squares.ipynb | 3 | 3 |" in summary_table(rows)
 
 
-def test_the_grade_command():
-    proc = subprocess.run([sys.executable, "-m", "lgp_minimal", "grade", "/no/such/folder"],
-                          capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode != 0 and "not a folder of submissions" in proc.stderr
+def test_the_grade_command(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["grade", "/no/such/folder"])
+    assert exit_.value.code != 0 and "not a folder of submissions" in capsys.readouterr().err
