@@ -5,6 +5,7 @@ Further cases live beside their modules (tests/test_gp.py, test_store.py, test_l
 test_data.py); these are the ones that used to pass silently or crash deep inside torch."""
 import os
 import re
+import stat
 import subprocess
 import sys
 import warnings
@@ -274,6 +275,7 @@ def test_two_processes_filling_the_same_cache_entry_and_checkpoint_both_succeed(
     assert len(list((tmp_path / "shared").glob("*.npz"))) == 1
     assert not list((tmp_path / "shared").glob("*.tmp"))            # no temporary file left
     assert read_checkpoint(ckpt)["epoch"] == 3
+    assert all(stat.S_IMODE(p.stat().st_mode) == 0o644 for p in (tmp_path / "shared").glob("*.*"))
 
 
 # ----- 9. results files --------------------------------------------------------------------------
