@@ -66,8 +66,14 @@ def read_checkpoint(path: str | Path) -> dict:
     data = path.read_bytes()
     if not data.startswith(MAGIC):
         saved = read_torch_file(path)
-        warnings.warn(f"checkpoint {path} has no checksum (written by an older version), so "
-                      f"damage cannot be detected; {RETRAIN_HINT} if in doubt", RuntimeWarning)
+        try:                                   # give it a checksum, so this is said once
+            save_checkpoint(saved, path)
+            done = "it now has one"
+        except OSError:
+            done = "its folder is read-only, so it keeps none"
+        warnings.warn(f"checkpoint {path} had no checksum (written by an older version), so "
+                      f"damage to it could not be detected; {done}. If in doubt, delete it and "
+                      "run again to retrain", RuntimeWarning)
     else:
         digest, body = data[len(MAGIC):len(MAGIC) + 32], data[len(MAGIC) + 32:]
         if hashlib.sha256(body).digest() != digest:

@@ -207,11 +207,14 @@ def test_a_checkpoint_with_flipped_bytes_is_refused_naming_it(tmp_path):
         read_checkpoint(path)
 
 
-def test_a_checkpoint_from_before_checksums_loads_with_a_warning(tmp_path):
+def test_a_checkpoint_from_before_checksums_loads_once_with_a_warning_and_gets_one(tmp_path):
     path = tmp_path / "old.pt"
     torch.save({"epoch": 2}, path)
-    with pytest.warns(RuntimeWarning, match="old.pt has no checksum"):
+    with pytest.warns(RuntimeWarning, match="old.pt had no checksum.*it now has one"):
         assert read_checkpoint(path)["epoch"] == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_checkpoint(path)["epoch"] == 2               # verified, no warning
 
 
 def test_a_read_only_cache_fails_before_the_work(tmp_path, monkeypatch):

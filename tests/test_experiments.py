@@ -1,6 +1,5 @@
 """The control agents (agents.py) and the experiments whose records chapter 5.8 renders."""
-import os
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -51,11 +50,11 @@ def test_experiment_markdown_says_how_to_produce_a_missing_record(tmp_path):
 
 
 @pytest.mark.parametrize("script", EXPERIMENTS, ids=lambda p: p.stem)
-def test_an_experiment_runs_at_ci_and_writes_its_record(script, tmp_path):
-    env = {**os.environ, "LGP_BUDGET": "ci", "MPLBACKEND": "Agg", "SDL_VIDEODRIVER": "dummy"}
-    done = subprocess.run([sys.executable, str(script), "--results-dir", str(tmp_path)], env=env,
-                          capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
+def test_an_experiment_runs_at_ci_and_writes_its_record(script, tmp_path, monkeypatch):
+    # the script's command line, run in this process (no second start of Python and torch)
+    monkeypatch.setenv("LGP_BUDGET", "ci")
+    monkeypatch.setattr(sys, "argv", [str(script), "--results-dir", str(tmp_path)])
+    runpy.run_path(str(script), run_name="__main__")
     record = load_record(script.stem, tmp_path)
     assert record["budget"] == "ci" and record["rows"]
     assert record["provenance"]["command"] == f"python experiments/{script.name}"
