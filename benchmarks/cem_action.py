@@ -52,16 +52,14 @@ class Plain:
 
 
 class Fast:
-    """Mean propagation through ``GP.predict_mean`` in ``dtype`` with K_* in blocks of ``block``
-    rows."""
+    """Mean propagation through ``GPDynamics.predict_mean`` (the planners' path, input checks
+    included) in ``dtype`` with K_* in blocks of ``block`` rows."""
 
     def __init__(self, model, dtype, block):
         self.model, self.dtype, self.block = model, dtype, block
 
     def predict_mean(self, states, actions, dtype=None):
-        with torch.no_grad():
-            return self.model.gp.predict_mean(torch.cat([states, actions], -1), dtype=self.dtype,
-                                              block=self.block)
+        return self.model.predict_mean(states, actions, dtype=self.dtype, block=self.block)
 
 
 def main():

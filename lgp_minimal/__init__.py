@@ -14,7 +14,7 @@ chapter map):
   ``store``, ``checkpoint``, ``files``, ``results``, ``progress``;
 - ``testing``: shared test helpers, for the tests and for extending the library;
 - ``teaching``: the book build, the offline site, the chapters' figure helpers, the exercises and
-  grading; nothing above imports it.
+  grading; no module above imports it (only the CLI, ``__main__``).
 
 Importing has no side effects.
 """

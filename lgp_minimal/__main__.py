@@ -76,7 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         except NotWritableError as err:
             parser.error(str(err))
     if args.command == "models":
-        return models_command(args, parser)
+        try:
+            return models_command(args, parser)
+        except NotWritableError as err:
+            parser.error(str(err))
     if args.command == "grade":
         from .teaching.grading import grade, summary_table
 

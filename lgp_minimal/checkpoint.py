@@ -57,6 +57,7 @@ def _torch_load(source, path: Path, weights_only: bool):
 
 
 RETRAIN_HINT = "delete it and run again to retrain"
+_UNVERIFIED: set = set()                          # checkpoints without a checksum, warned about
 
 
 def read_checkpoint(path: str | Path) -> dict:
@@ -66,14 +67,11 @@ def read_checkpoint(path: str | Path) -> dict:
     data = path.read_bytes()
     if not data.startswith(MAGIC):
         saved = read_torch_file(path)
-        try:                                   # give it a checksum, so this is said once
-            save_checkpoint(saved, path)
-            done = "it now has one"
-        except OSError:
-            done = "its folder is read-only, so it keeps none"
-        warnings.warn(f"checkpoint {path} had no checksum (written by an older version), so "
-                      f"damage to it could not be detected; {done}. If in doubt, delete it and "
-                      "run again to retrain", RuntimeWarning)
+        if isinstance(saved, dict) and path.resolve() not in _UNVERIFIED:   # once per file
+            _UNVERIFIED.add(path.resolve())
+            warnings.warn(f"checkpoint {path} has no checksum (written by an older version), so "
+                          "damage to it cannot be detected; the next save of it adds one. If in "
+                          "doubt, delete it and run again to retrain", RuntimeWarning)
     else:
         digest, body = data[len(MAGIC):len(MAGIC) + 32], data[len(MAGIC) + 32:]
         if hashlib.sha256(body).digest() != digest:

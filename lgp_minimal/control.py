@@ -179,6 +179,8 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
         config: the CEM sizes. propagation: how a plan is scored, ``MeanPropagation()`` (the
             default) or ``MomentMatching(belief_cov)``: anything with
             ``returns(model, reward, belief (S,), actions (J, H, A)) -> (J,)``.
+        seed: of the start's noise and of step t's CEM samples (seed * 100003 + t).
+        progress: show a progress bar over the steps.
     Returns:
         a dict:
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .gp import GP, IdentityMean
+from .gp import GP, MEAN_BLOCK, IdentityMean
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 
 
@@ -136,12 +136,14 @@ class GPDynamics(nn.Module):
         """p(s_{t+1} | s_t, a_t) of Section 4.2: mean (B, S) and variance (B, S), noise included."""
         return self.require_gp().predict(self._inputs(states, actions), noise=True)
 
-    def predict_mean(self, states, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
+    def predict_mean(self, states, actions, dtype: torch.dtype | None = None,
+                     block: int = MEAN_BLOCK) -> torch.Tensor:
         """The mean of p(s_{t+1} | s_t, a_t) only, for planning: (B, S) (fast, cached solves, no
-        gradients; use ``predict`` for a differentiable prediction)."""
+        gradients; use ``predict`` for a differentiable prediction). ``dtype``, ``block``: see
+        ``Posterior.predict_mean``."""
         gp = self.require_gp()
         with torch.no_grad():
-            return gp.predict_mean(self._inputs(states, actions), dtype=dtype)
+            return gp.predict_mean(self._inputs(states, actions), dtype=dtype, block=block)
 
     def one_step_rmse(self, states, actions, next_states) -> float:
         """Root mean squared error of the predicted mean over points and state dimensions."""

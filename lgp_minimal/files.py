@@ -14,6 +14,10 @@ import tempfile
 from pathlib import Path
 
 
+_UMASK = os.umask(0o022)                     # read once (os.umask can only be read by setting it)
+os.umask(_UMASK)
+
+
 def atomic_write(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to a temporary file of its own beside ``path``, then rename it over ``path``:
     readers see the old file or the new one, never half of one."""
@@ -23,7 +27,9 @@ def atomic_write(path: str | Path, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-        os.chmod(tmp, 0o644)                  # mkstemp's 0600 would hide a shared cache from others
+            f.flush()
+            os.fsync(f.fileno())              # on disk before the rename makes it visible
+        os.chmod(tmp, 0o666 & ~_UMASK)        # as open() would create it (mkstemp makes 0600)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -48,7 +54,13 @@ def env_path(var: str) -> Path | None:
     """The path in environment variable ``var`` with ``~`` and ``$VARS`` expanded, or None if
     it is unset or empty (``LGP_CACHE='~/lgpcache'`` is the reader's home, not a folder named ~)."""
     value = os.environ.get(var, "").strip()
-    return Path(os.path.expanduser(os.path.expandvars(value))) if value else None
+    if not value:
+        return None
+    expanded = os.path.expanduser(os.path.expandvars(value))
+    if "$" in expanded:
+        raise ValueError(f"${var}={value!r} names an environment variable that is not set; "
+                         "set it or write the path out")
+    return Path(expanded)
 
 
 def ensure_writable(folder: str | Path, what: str, fix: str) -> Path:

@@ -22,6 +22,7 @@ Chapters: book/03_3_gaussian_processes.ipynb, book/05_6_gp_dynamics_on_states.ip
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable
@@ -47,6 +48,14 @@ MEAN_BLOCK = 1024
 def inverse_softplus(x: torch.Tensor) -> torch.Tensor:
     """softplus^-1(x) = x + log(1 - exp(-x)), stable for small and large x > 0."""
     return x + torch.log(-torch.expm1(-x))
+
+
+DIVERGED_RISE = 0.05        # GP.fit: a final loss this much above the start (relative) is divergence
+
+
+def _is_count(value) -> bool:
+    """An integer (Python's or numpy's), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 class FitDivergedError(ValueError):
@@ -107,7 +116,8 @@ class Posterior:
     """The fitted state of E GPs, Eq. (3.3.11): what every prediction reads, frozen.
 
     ``GP.posterior()`` returns one; it stays valid for the data and hyperparameters it was made
-    from (the GP makes a new one when either changes). Moment matching, the planners and the
+    from (the GP makes a new one when either changes). Its tensors are the GP's, not copies: do
+    not edit them in place. Moment matching, the planners and the
     exercise checks read it instead of the GP's internals.
 
     | Symbol        | Shape      | Description                                            |
@@ -343,8 +353,9 @@ class GP(nn.Module):
 
     def _state_key(self):
         """Changes whenever the data or a hyperparameter changes (in place, e.g. an optimiser
-        step, bumps the tensor's version counter)."""
+        step or ``train_y.add_(1)``, bumps the tensor's version counter)."""
         return (self._data_version, self.train_x.data_ptr(), self.train_y.data_ptr(),
+                self.train_x._version, self.train_y._version,
                 tuple((p.data_ptr(), p._version) for p in self.parameters()))
 
     def posterior(self) -> Posterior:
@@ -438,10 +449,14 @@ class GP(nn.Module):
             | (callback keys) | (T, ...)  | what ``callback`` returned                          |
 
         Raises:
-            FitDivergedError: the loss ended above where it started, or became NaN (the
-                hyperparameters are restored; usually ``lr`` is too large).
+            FitDivergedError: the loss became NaN, or ended more than ``DIVERGED_RISE`` (relative,
+                at least that much absolute) above where it started; the hyperparameters are
+                restored (usually ``lr`` is too large). A small rise is Adam's first steps from a
+                start that is already optimal, and is kept.
+            NotPositiveDefiniteError: K + sigma_n^2 I became indefinite during the fit (the
+                hyperparameters are restored).
         """
-        if not (isinstance(iterations, int) and iterations >= 1) or not (np.isfinite(lr) and lr > 0):
+        if not (_is_count(iterations) and iterations >= 1) or not (np.isfinite(lr) and lr > 0):
             raise ValueError(f"need an integer iterations >= 1 and a finite lr > 0, got "
                              f"{iterations!r}, {lr!r}")
         N = self.train_x.shape[0]
@@ -455,14 +470,19 @@ class GP(nn.Module):
             except NotPositiveDefiniteError as err:
                 if it == 0:
                     raise
-                raise NotPositiveDefiniteError(f"{err} (GP.fit at iteration {it} with lr={lr:g}: "
-                                               "a smaller lr, a higher noise_bound or float64 may "
-                                               "help)") from err
+                self.load_state_dict(before)
+                raise NotPositiveDefiniteError(f"{err} (GP.fit at iteration {it} with lr={lr:g}; "
+                                               "the hyperparameters are back at their values before "
+                                               "the fit: a smaller lr, a higher noise_bound or "
+                                               "float64 may help)") from err
             except ValueError as err:            # e.g. a hyperparameter that became NaN
                 if it == 0:
                     raise
                 self._diverged(before, lr, f"{err} at iteration {it}")
             if not bool(torch.isfinite(loss)):
+                if it == 0:
+                    raise ValueError(f"the loss at the starting hyperparameters is {loss.item()}; "
+                                     "check the data and the priors")
                 self._diverged(before, lr, f"the loss is {loss.item()} at iteration {it}")
             for key, value in (("mll", mll), ("loss", loss), ("lengthscale", self.lengthscale),
                                ("outputscale", self.outputscale), ("noise", self.noise)):
@@ -478,7 +498,7 @@ class GP(nn.Module):
             optimizer.step()
             bar.set_postfix(mll_per_point=f"{mll.sum().item() / N:.3f}")
         start, end = float(rows["loss"][0]), float(rows["loss"][-1])
-        if end > start + 1e-3 * max(1.0, abs(start)):
+        if end > start + DIVERGED_RISE * max(1.0, abs(start)):
             self._diverged(before, lr, f"the loss rose from {start:.4g} to {end:.4g} over {iterations} "
                                        "iterations")
         return {k: np.stack(v) for k, v in rows.items()}
@@ -498,6 +518,6 @@ class GP(nn.Module):
 
     def _diverged(self, before: dict, lr: float, reason: str):
         self.load_state_dict(before)
+        hint = "Use a smaller lr" + (" (Section 5.6 uses 0.1)" if lr > 0.1 else "")
         raise FitDivergedError(f"GP.fit diverged with lr={lr:g} ({reason}); the hyperparameters "
-                               "are back at their values before the fit. Use a smaller lr "
-                               "(Section 5.6 uses 0.1)")
+                               f"are back at their values before the fit. {hint}")

@@ -42,10 +42,11 @@ def rbf(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor,
     """
     x1 = torch.as_tensor(x1)
     if not torch.is_floating_point(x1):
-        # integer inputs (torch.arange) would truncate the hyperparameters cast to their dtype
+        # integer inputs (torch.arange) would truncate the hyperparameters cast to their dtype:
+        # compute in the float dtype of x2, else of the lengthscale, else the default one
         same_input = x2 is x1
-        hyper = lengthscale if torch.is_tensor(lengthscale) and lengthscale.is_floating_point() else None
-        x1 = x1.to(hyper.dtype if hyper is not None else torch.get_default_dtype())
+        floats = [t for t in (x2, lengthscale) if torch.is_tensor(t) and t.is_floating_point()]
+        x1 = x1.to(floats[0].dtype if floats else torch.get_default_dtype())
         x2 = x1 if same_input else x2
     x2 = x1 if x2 is x1 else torch.as_tensor(x2, dtype=x1.dtype, device=x1.device)
     lengthscale = torch.as_tensor(lengthscale, dtype=x1.dtype, device=x1.device)

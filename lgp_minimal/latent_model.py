@@ -18,7 +18,7 @@ from torch import nn
 from .autoencoders import in_batches
 from .data import stack_frames
 from .dynamics import GPDynamics
-from .nets import IMAGE_SHAPE
+from .nets import IMAGE_SHAPE, as_observations
 from .propagation import mean_propagation
 
 
@@ -51,7 +51,7 @@ class LatentGPDynamics(nn.Module):
             out = self.encoder(o)
             return out[0] if isinstance(out, tuple) else out
         self.encoder.eval()
-        return in_batches(mean, torch.as_tensor(obs), batch_size)
+        return in_batches(mean, as_observations(obs, "obs"), batch_size)
 
     def encode_rollouts(self, rollouts) -> torch.Tensor:
         """Encodings of the observations o_0 .. o_{T-1} of ``rollouts`` (n, T + 1, 6, 64, 64), the

@@ -107,7 +107,7 @@ def sample_mvn(mean: torch.Tensor, cov: torch.Tensor, n_samples: int, *,
 def check_covariance(cov: torch.Tensor, name: str = "cov", rtol: float = 1e-6) -> None:
     """Raise ValueError naming ``name`` unless every (..., D, D) matrix in ``cov`` is finite,
     symmetric and positive semi-definite, each up to ``rtol`` times its largest absolute entry
-    (at least 10^4 machine epsilons, so float32 rounding in a propagated covariance passes).
+    (at least 10^4 machine epsilons of ``cov``'s dtype).
 
     Moment matching and the expected reward read only the lower triangle of a covariance and take
     determinants of ``Sigma + Lambda``; an indefinite or asymmetric input would give a plausible

@@ -141,7 +141,8 @@ def gp_predictive(gp, x_train, y_train, x_test):
     (x_train (N, S + A), y_train (N, S)) and ``gp``'s hyperparameters, Eq. (3.3.11);
     differentiable in all arguments and hyperparameters.
 
-    The factorisation is ``gp.posterior``'s; the mean sums K_*^T alpha elementwise and the
+    The factorisation is that of ``gp.posterior(x_train, y_train, ...)`` (the module function,
+    on the batch as the evidence); the mean sums K_*^T alpha elementwise and the
     variance is floored at the noise bound after adding the noise (``Posterior.predict`` uses a
     matrix product and floors before): the same formula in the order the book's joint models
     were trained with, kept so that they reproduce bit for bit."""

@@ -16,6 +16,7 @@ Thesis: Sections 4.7.2, 4.7.3, Algorithm 1; Deisenroth and Rasmussen (2011) for 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass
 from typing import Callable
 
@@ -37,8 +38,9 @@ class CEMConfig:
     def __post_init__(self):
         for name in ("horizon", "iterations", "candidates", "elites"):
             value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
+            if not (isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"CEMConfig.{name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
         if self.elites > self.candidates:
             raise ValueError(f"CEMConfig needs elites <= candidates, got elites={self.elites}, "
                              f"candidates={self.candidates}")
@@ -80,7 +82,9 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, ac
     """Algorithm 1: the cross-entropy method over action sequences.
 
     Args:
-        objective: maps candidate sequences (J, H, A) to their returns (J,) (higher is better).
+        objective: maps candidate sequences (J, H, A) to their returns (J,) (higher is better);
+            NaN or infinite returns are refused (score an infeasible candidate with a finite
+            penalty instead of -inf).
         config: the sizes H, I, J, K. action_dim: A. action_bounds: (low, high), candidates are
             clipped to it. seed: for the candidate samples.
         trace: if a list is given, one :class:`CEMIteration` is appended per iteration.
@@ -159,7 +163,8 @@ def sigma_point_expectation(fn, mean: torch.Tensor, cov: torch.Tensor) -> torch.
     """E[fn(s)] for s ~ N(mean (..., S), cov (..., S, S)) with 2S symmetric sigma points.
 
     The points are mean +- sqrt(S) * c_i with c_i the columns of a square root of cov (from its
-    eigen-decomposition, negative eigenvalues clipped to 0), each of weight 1 / (2S): the
+    eigen-decomposition; ``cov`` must be positive semi-definite, and eigenvalues below zero by
+    rounding are clipped to 0), each of weight 1 / (2S): the
     unscented transform with kappa = 0, exact for polynomials of degree <= 3 in s (so for the
     quadratic Pendulum cost in the state encoding up to the angle's nonlinearity). ``fn`` maps
     states (2S, ..., S) to values (2S, ...); returns (...). With cov = 0 it is fn(mean).

@@ -63,7 +63,14 @@ def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True)
         x_mean = torch.cat([m, actions[:, t]], -1)                             # (B, S + A)
         x_cov = m.new_zeros(B, S + A, S + A)
         x_cov[:, :S, :S] = P
-        m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
+        try:
+            m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
+        except ValueError as err:
+            if t == 0:
+                raise
+            raise ValueError(f"moment matching at step {t} of {H}: {err}. The belief came from "
+                             f"step {t - 1}'s moments, which rounding made indefinite: use a "
+                             f"float64 GP (this one is {gp.train_x.dtype}) or noise=True") from err
         means.append(m)
         covs.append(P)
     return torch.stack(means, 1), torch.stack(covs, 1)

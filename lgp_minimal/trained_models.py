@@ -30,7 +30,7 @@ from . import store
 from .autoencoders import Autoencoder, train_autoencoder
 from .budget import Budget
 from .checkpoint import read_checkpoint
-from .data import CACHE_FIX, cache_dir
+from .data import CACHE_ENV_VAR, cache_dir
 from .dynamics import GPDynamics, transitions
 from .latent_model import LatentGPDynamics
 from .files import ensure_writable
@@ -93,7 +93,8 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
             payload, entry = found
             model, history = from_payload(recipe, payload, device, progress, use_store)
             return Obtained(recipe, model, history, "cache", entry["trained"]["seconds"], machine())
-        ensure_writable(folder, f"the fit of {recipe.name}", CACHE_FIX)
+        ensure_writable(folder, f"the fit of {recipe.name}",
+                        f"set ${CACHE_ENV_VAR} to a writable folder")
         model, history, seconds = train(recipe, None, device, progress, checkpoints, use_store)
         store.save(to_payload(recipe, model, history), _entry(recipe, history, "", seconds, "cpu"), folder)
         return Obtained(recipe, model, history, "trained", seconds, machine())
@@ -108,7 +109,7 @@ def _finished(path: Path, recipe: Recipe) -> bool:
         return False
     try:
         return read_checkpoint(path).get("epoch") == recipe.config["epochs"]
-    except ValueError:          # a damaged checkpoint: train() names it
+    except (ValueError, OSError):   # a damaged or unreadable checkpoint: train() names it
         return False
 
 

@@ -22,8 +22,10 @@ from lgp_minimal.checkpoint import load_checkpoint, read_checkpoint, save_checkp
 from lgp_minimal.control import mpc_episode, planned_return
 from lgp_minimal.data import cache_dir, collect_rollouts
 from lgp_minimal.dynamics import GPDynamics
+from lgp_minimal import files
 from lgp_minimal.files import NotWritableError
 from lgp_minimal.gp import FitDivergedError
+from lgp_minimal.linalg import NotPositiveDefiniteError
 from lgp_minimal.kernels import rbf
 from lgp_minimal.planning import CEMConfig, cem, expected_saturating_reward, sigma_point_expectation
 from lgp_minimal.propagation import moment_matching
@@ -192,6 +194,26 @@ def test_a_diverging_gp_fit_is_refused_and_the_hyperparameters_restored(lr, matc
     assert h["loss"][-1] < h["loss"][0]
 
 
+def test_a_short_fit_from_converged_hyperparameters_is_not_divergence():
+    from lgp_minimal.testing import random_gp
+    gp = random_gp(0, N=60)
+    gp.fit(3000, lr=0.1, progress=False)
+    for k in (1, 2, 3, 5):                 # Adam's first steps wander a little from an optimum
+        gp.fit(k, lr=0.1, progress=False)
+
+
+def test_an_indefinite_kernel_during_a_fit_restores_the_hyperparameters():
+    x = torch.linspace(0, 1, 200)[:, None]
+    gp = GP(x, torch.sin(6 * x[:, 0]), noise_bound=0.0, noise=1e-3, dtype=torch.float32)
+    before = {k: v.clone() for k, v in gp.state_dict().items()}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(NotPositiveDefiniteError, match="GP.fit at iteration .*back at their values"):
+            gp.fit(300, lr=0.5, progress=False)
+    for k, v in gp.state_dict().items():
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+
+
 # ----- 2, 4, 5, 10, 11. stored artefacts -----------------------------------------------------------
 def test_a_checkpoint_with_flipped_bytes_is_refused_naming_it(tmp_path):
     path = tmp_path / "run.pt"
@@ -207,14 +229,21 @@ def test_a_checkpoint_with_flipped_bytes_is_refused_naming_it(tmp_path):
         read_checkpoint(path)
 
 
-def test_a_checkpoint_from_before_checksums_loads_once_with_a_warning_and_gets_one(tmp_path):
+def test_a_checkpoint_from_before_checksums_loads_with_one_warning_and_is_not_rewritten(tmp_path):
     path = tmp_path / "old.pt"
-    torch.save({"epoch": 2}, path)
-    with pytest.warns(RuntimeWarning, match="old.pt had no checksum.*it now has one"):
+    torch.save({"epoch": 2, "seed": 0}, path)
+    before = path.read_bytes()
+    with pytest.warns(RuntimeWarning, match="old.pt has no checksum"):
         assert read_checkpoint(path)["epoch"] == 2
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert read_checkpoint(path)["epoch"] == 2               # verified, no warning
+        warnings.simplefilter("error")                           # once per file and process
+        with pytest.raises(ValueError, match="other settings"):
+            load_checkpoint(path, {"seed": 1})
+    assert path.read_bytes() == before                           # reading never writes
+    other = tmp_path / "tensor.pt"
+    torch.save(torch.arange(3), other)
+    with pytest.raises(ValueError, match="not a training checkpoint"):
+        read_checkpoint(other)
 
 
 def test_a_read_only_cache_fails_before_the_work(tmp_path, monkeypatch):
@@ -239,6 +268,9 @@ def test_cache_folders_from_the_environment_expand_the_home_folder(monkeypatch, 
     assert cache_dir() == tmp_path / "lgpcache"
     monkeypatch.setenv("LGP_CACHE", "$HOME/other")
     assert cache_dir() == tmp_path / "other"
+    monkeypatch.setenv("LGP_CACHE", "$LGP_NO_SUCH_VARIABLE/cache")
+    with pytest.raises(ValueError, match="LGP_CACHE=.*not set"):
+        cache_dir()
 
 
 def test_a_damaged_data_cache_is_generated_again_with_one_line(tmp_path):
@@ -278,7 +310,8 @@ def test_two_processes_filling_the_same_cache_entry_and_checkpoint_both_succeed(
     assert len(list((tmp_path / "shared").glob("*.npz"))) == 1
     assert not list((tmp_path / "shared").glob("*.tmp"))            # no temporary file left
     assert read_checkpoint(ckpt)["epoch"] == 3
-    assert all(stat.S_IMODE(p.stat().st_mode) == 0o644 for p in (tmp_path / "shared").glob("*.*"))
+    mode = 0o666 & ~files._UMASK                                   # as open() creates files
+    assert all(stat.S_IMODE(p.stat().st_mode) == mode for p in (tmp_path / "shared").glob("*.*"))
 
 
 # ----- 9. results files --------------------------------------------------------------------------
