@@ -10,7 +10,7 @@ one run, median of --repeats actions each:
   matmul, one exp and one matrix-vector product per step);
 - fast float32: the same in float32 (what the ``cpu`` chapters use).
 
-With ``--candidates J`` above ``gp.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row
+With ``--candidates J`` above ``posterior.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row
 is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
 blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once (``block=J``).
 
@@ -30,7 +30,7 @@ import gymnasium
 import torch
 
 import lgp_minimal.envs  # noqa: F401
-from lgp_minimal.gp import MEAN_BLOCK
+from lgp_minimal.posterior import MEAN_BLOCK
 from lgp_minimal.control import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions

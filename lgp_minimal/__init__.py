@@ -3,9 +3,9 @@
 The modules, by what they are (docs/library.md has one line per module, docs/chapters.md the
 chapter map):
 
-- numerics: ``kernels``, ``linalg``, ``mll``, ``priors``, ``gp`` (exact GPs and their frozen
-  ``Posterior``), ``moment_matching``, ``propagation``, ``nets``, ``autoencoders``, ``objectives``,
-  ``metrics``;
+- numerics: ``kernels``, ``linalg``, ``mll``, ``priors``, ``gp`` (exact GPs), ``posterior``
+  (their frozen fitted state), ``moment_matching``, ``propagation``, ``nets``, ``autoencoders``,
+  ``objectives``, ``metrics``;
 - models: ``dynamics`` (GP dynamics on states), ``latent_model`` (encoder, latent GP dynamics,
   decoder), ``latent_training``, ``representation``, ``true_dynamics``;
 - planning: ``planning`` (CEM), ``control`` (reward model, MPC), ``agents``;

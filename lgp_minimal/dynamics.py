@@ -18,7 +18,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from .gp import GP, MEAN_BLOCK, IdentityMean
+from .gp import GP, IdentityMean
+from .posterior import MEAN_BLOCK
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 
 

@@ -5,9 +5,9 @@
 - Posterior mean and (co)variance, Eq. (3.3.11), with a deterministic mean function (Section 4.2).
 - Gamma hyperpriors, Eqs. (3.3.16)-(3.3.17), the signal-to-noise penalty, Eq. (5.4.1) (both in
   ``priors``), and a noise lower bound (Sections 5.4, 5.6).
-- The fitted state as a frozen ``Posterior`` (``GP.posterior()``: inputs, hyperparameters, mean
-  function, Cholesky factor, alpha) that every prediction reads, with a fast batched posterior
-  mean (``predict_mean``) for planners that query thousands of inputs.
+- The fitted state as a frozen ``posterior.Posterior`` (``GP.posterior()``: inputs,
+  hyperparameters, mean function, Cholesky factor, alpha) that every prediction reads, with a fast
+  batched posterior mean (``predict_mean``) for planners that query thousands of inputs.
 
 Conventions: ``lengthscale`` (E, D), ``outputscale`` = sigma_f^2 (E,), ``noise`` = sigma_n^2 (E,),
 each stored through a softplus (``noise = noise_bound + softplus(raw)``). GP linear algebra is
@@ -23,27 +23,18 @@ Chapters: book/03_3_gaussian_processes.ipynb, book/05_6_gp_dynamics_on_states.ip
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass
-from functools import cached_property
 from typing import Callable
 
 import numpy as np
 import torch
 from torch import nn
 
-from .kernels import log_rbf_features, rbf
 from .linalg import NotPositiveDefiniteError, all_finite, sample_mvn
 from .mll import ExactMLL, mll_forward
+from .posterior import MEAN_BLOCK, Posterior, mean_at, posterior
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 from .progress import tqdm
-
-# Test points per block of K_* in ``Posterior.predict_mean``: up to this many there is one block
-# (every ``cpu`` chapter plans with J = 1000 candidates); more go block by block through one reused
-# buffer, which keeps K_* in cache instead of allocating E M N numbers per call
-# (benchmarks/cem_action.py --candidates 10000 times both).
-MEAN_BLOCK = 1024
-
 
 def inverse_softplus(x: torch.Tensor) -> torch.Tensor:
     """softplus^-1(x) = x + log(1 - exp(-x)), stable for small and large x > 0."""
@@ -98,133 +89,6 @@ def _as_hyper(name: str, value, shape, dtype, device, lower: float = 0.0) -> tor
         bound = "positive" if lower == 0 else f"above the noise lower bound {lower:g}"
         raise ValueError(f"{name} must be {bound}, got {t.flatten().tolist()}")
     return t
-
-
-def _prior_mean(mean, x: torch.Tensor, n_outputs: int) -> torch.Tensor:
-    """mu(x) of a mean function (None: zero): (M, D) -> (M, E), its shape checked."""
-    if mean is None:
-        return x.new_zeros(x.shape[0], n_outputs)
-    mu = mean(x)
-    if mu.shape != (x.shape[0], n_outputs):
-        raise ValueError(f"mean function returned shape {tuple(mu.shape)}, expected "
-                         f"{(x.shape[0], n_outputs)}")
-    return mu
-
-
-@dataclass(frozen=True, eq=False)
-class Posterior:
-    """The fitted state of E GPs, Eq. (3.3.11): what every prediction reads, frozen.
-
-    ``GP.posterior()`` returns one; it stays valid for the data and hyperparameters it was made
-    from (the GP makes a new one when either changes). Its tensors are the GP's, not copies: do
-    not edit them in place. Moment matching, the planners and the
-    exercise checks read it instead of the GP's internals.
-
-    | Symbol        | Shape      | Description                                            |
-    |---------------|------------|--------------------------------------------------------|
-    | ``train_x``   | (N, D)     | the training inputs X                                  |
-    | ``lengthscale`` | (E, D)   | l, the RBF-ARD lengthscales                            |
-    | ``outputscale`` | (E,)     | sigma_f^2                                              |
-    | ``noise``     | (E,)       | sigma_n^2                                              |
-    | ``mean``      | callable   | the prior mean function mu, or None (zero)             |
-    | ``L``         | (E, N, N)  | lower Cholesky factor of Ky = K(X, X) + sigma_n^2 I    |
-    | ``alpha``     | (E, N)     | Ky^-1 (y - mu(X))                                      |
-    """
-
-    train_x: torch.Tensor
-    lengthscale: torch.Tensor
-    outputscale: torch.Tensor
-    noise: torch.Tensor
-    mean: Callable[[torch.Tensor], torch.Tensor] | None
-    L: torch.Tensor
-    alpha: torch.Tensor
-
-    @property
-    def n_outputs(self) -> int:
-        return self.alpha.shape[0]
-
-    def prior_mean(self, x: torch.Tensor) -> torch.Tensor:
-        """mu(x): (M, D) -> (M, E)."""
-        return _prior_mean(self.mean, x, self.n_outputs)
-
-    def predict(self, x_star: torch.Tensor, full_cov: bool = False, noise: bool = False):
-        """Eq. (3.3.11) at x_star (M, D): mean (M, E) and variance (M, E), or with ``full_cov``
-        mean (M, E) and covariance (E, M, M); ``noise=True`` adds sigma_n^2. The diagonal case
-        never forms an M x M matrix. No input checks (``GP.predict`` checks)."""
-        Ks = rbf(self.train_x, x_star, self.lengthscale, self.outputscale)   # (E, N, M) K_*
-        # mean = mu_* + K_*^T Ky^-1 (y - mu)
-        mean = self.prior_mean(x_star) + (Ks.mT @ self.alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
-        V = torch.linalg.solve_triangular(self.L, Ks, upper=False)        # (E, N, M) L^-1 K_*
-        if full_cov:
-            # cov = K_** - K_*^T Ky^-1 K_* = K_** - V^T V
-            cov = rbf(x_star, x_star, self.lengthscale, self.outputscale) - V.mT @ V  # (E, M, M)
-            if noise:
-                cov = cov + torch.diag_embed(self.noise[:, None].expand(-1, x_star.shape[0]))
-            return mean, cov
-        # diagonal only: var = sigma_f^2 - sum_n V_nm^2
-        var = (self.outputscale[:, None] - V.square().sum(-2)).clamp_min(0.0)  # (E, M)
-        if noise:
-            var = var + self.noise[:, None]
-        return mean, var.mT                                               # (M, E), (M, E)
-
-    def predict_mean(self, x_star: torch.Tensor, dtype: torch.dtype | None = None,
-                     block: int = MEAN_BLOCK) -> torch.Tensor:
-        """The mean of Eq. (3.3.11) only, fast for the planners' thousands of inputs, no
-        gradients: x_star (M, D) -> (M, E), computed in ``dtype`` (default the GP's).
-
-        log k(x_*, x_n) is a dot product of features (``kernels.log_rbf_features``), so per
-        output GP the M x N block of K_* is one matmul and one exp, and K_*^T alpha one
-        matrix-vector product, into one reused buffer of ``block`` rows (K_* stays in cache and
-        no E M N numbers are allocated per call). Up to ``block`` inputs there is one block."""
-        if not (isinstance(block, int) and block >= 1):
-            raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
-        dtype = dtype or self.train_x.dtype
-        train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
-        with torch.no_grad():
-            x = x_star.to(dtype)
-            query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)
-            E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
-            mean = query.new_empty(E, M)
-            buffer = query.new_empty(min(M, block), N)                         # K_* of one GP, one block
-            for i in range(0, M, block):
-                K = buffer[:min(block, M - i)]
-                for e in range(E):     # one GP at a time: one matmul, exp and matrix-vector product
-                    torch.mm(query[e, i:i + block], train_features[e], out=K).exp_()
-                    torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + block])
-            return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
-
-    def _mean_terms(self, dtype: torch.dtype):
-        """The training side of ``predict_mean`` in ``dtype``, computed once per dtype."""
-        cache = self.__dict__.setdefault("_mean_terms_by_dtype", {})
-        if dtype not in cache:
-            with torch.no_grad():
-                features = log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
-                cache[dtype] = (features.to(dtype).mT.contiguous(),            # (E, D + 2, N)
-                                self.alpha.to(dtype).unsqueeze(-1))            # (E, N, 1)
-        return cache[dtype]
-
-    @cached_property
-    def pair_weights(self) -> torch.Tensor:
-        """W_ab = alpha_a alpha_b^T - [a = b] Ky_a^-1, flattened: (E, E, N * N), the weights of
-        the second moments in moment matching (``moment_matching``)."""
-        with torch.no_grad():
-            Kinv = torch.cholesky_inverse(self.L)                              # (E, N, N)
-            beta = self.alpha
-            W = beta[:, None, :, None] * beta[None, :, None, :]               # (E, E, N, N)
-            idx = torch.arange(beta.shape[0])
-            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1
-            return W.flatten(-2)
-
-
-def posterior(train_x: torch.Tensor, train_y: torch.Tensor, lengthscale: torch.Tensor,
-              outputscale: torch.Tensor, noise: torch.Tensor,
-              mean: Callable[[torch.Tensor], torch.Tensor] | None = None) -> Posterior:
-    """The posterior of E GPs with these hyperparameters given evidence train_x (N, D), train_y
-    (N, E), differentiable in all of them (``GP.posterior`` for a GP's own data; the latent
-    objectives take a batch as the evidence, Section 4.4). No input checks."""
-    residuals = (train_y - _prior_mean(mean, train_x, train_y.shape[-1])).mT        # (E, N) y - mu
-    L, alpha = mll_forward(train_x, residuals, lengthscale, outputscale, noise)[4:]
-    return Posterior(train_x, lengthscale, outputscale, noise, mean, L, alpha)
 
 
 class GP(nn.Module):
@@ -315,7 +179,7 @@ class GP(nn.Module):
 
     def prior_mean(self, x: torch.Tensor) -> torch.Tensor:
         """mu(x): (M, D) -> (M, E); zero without a mean function."""
-        return _prior_mean(self.mean, x, self.n_outputs)
+        return mean_at(self.mean, x, self.n_outputs)
 
     def _residuals(self) -> torch.Tensor:
         return (self.train_y - self.prior_mean(self.train_x)).mT          # (E, N) y - mu

@@ -30,8 +30,9 @@ import torch
 
 from .autoencoders import gaussian_kl, reparametrize
 from .kernels import rbf
-from .gp import IdentityMean, posterior
+from .gp import IdentityMean
 from .mll import ExactMLL
+from .posterior import posterior
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR, gamma_log_prob, snr_penalty
 
 LOG_2PI_E = math.log(2 * math.pi * math.e)
@@ -141,11 +142,10 @@ def gp_predictive(gp, x_train, y_train, x_test):
     (x_train (N, S + A), y_train (N, S)) and ``gp``'s hyperparameters, Eq. (3.3.11);
     differentiable in all arguments and hyperparameters.
 
-    The factorisation is that of ``gp.posterior(x_train, y_train, ...)`` (the module function,
-    on the batch as the evidence); the mean sums K_*^T alpha elementwise and the
-    variance is floored at the noise bound after adding the noise (``Posterior.predict`` uses a
-    matrix product and floors before): the same formula in the order the book's joint models
-    were trained with, kept so that they reproduce bit for bit."""
+    The factorisation is ``posterior.posterior``'s on the batch as the evidence; the mean sums
+    K_*^T alpha elementwise and the variance is floored at the noise bound after adding the noise
+    (``Posterior.predict`` uses a matrix product and floors before): the same formula in the
+    order the book's joint models were trained with, kept so that they reproduce bit for bit."""
     S = y_train.shape[-1]
     post = posterior(x_train, y_train, gp.lengthscale, gp.outputscale, gp.noise, IdentityMean(S))
     alpha = post.alpha.unsqueeze(-1)                                                    # (E, N, 1)

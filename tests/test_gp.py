@@ -202,7 +202,7 @@ def test_predict_mean_blocks_are_a_parameter():
 
 
 def test_fast_mean_in_blocks_equals_the_posterior_mean():
-    from lgp_minimal.gp import MEAN_BLOCK
+    from lgp_minimal.posterior import MEAN_BLOCK
     gp, x, y, _ = random_gp(3, N=60)
     x_star = torch.randn(2 * MEAN_BLOCK + 37, 3, dtype=DT)          # two full blocks and a partial one
     with torch.no_grad():
