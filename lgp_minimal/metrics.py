@@ -32,6 +32,25 @@ def reconstruction_error(reconstructions, observations) -> float:
     return float(image_squared_error(reconstructions, observations).mean())
 
 
+def frame_errors(reconstructions, observations) -> dict[str, float]:
+    """The reconstruction error of Section 5.3 split by frame of o_t = [i_t, i_{t-1}], and what
+    the motion between the frames is worth: each averaged over observations (B, 6, H, W).
+
+    ``current`` / ``previous``: the squared error of the reconstructed i_t / i_{t-1}, summed over
+    its pixels; ``motion``: the squared difference of the observed i_t and i_{t-1}, i.e. the error
+    of a reconstruction that draws the previous frame at the current angle. A model that holds no
+    velocity draws both frames alike, a blurred rod between them, and has ``previous`` about equal
+    to ``current``; one that holds it draws the previous frame where it was.
+    """
+    rec, obs = np.asarray(reconstructions, np.float64), np.asarray(observations, np.float64)
+    if rec.shape != obs.shape or rec.ndim != 4 or rec.shape[1] != 6:
+        raise ValueError(f"reconstructions and observations must both be (B, 6, H, W), got "
+                         f"{rec.shape} and {obs.shape}")
+    return {"current": reconstruction_error(rec[:, :3], obs[:, :3]),
+            "previous": reconstruction_error(rec[:, 3:], obs[:, 3:]),
+            "motion": reconstruction_error(obs[:, 3:], obs[:, :3])}
+
+
 def svr_regression_error(train_latents, train_states, test_latents, test_states,
                          max_train: int | None = 3000, seed: int = 0, per_dimension: bool = False):
     """How well the true states can be read off the latents (Section 5.3).

@@ -14,7 +14,7 @@ import torch
 
 from .autoencoders import Autoencoder, encode, reconstruct
 from .data import Rollouts, collect_rollouts
-from .metrics import reconstruction_error, svr_regression_error
+from .metrics import frame_errors, reconstruction_error, svr_regression_error
 
 LATENT_DIMS = {"lgp/Pendulum-v0": 3, "lgp/CartPole-v0": 5}     # Section 5.5
 # name -> (variational, beta), in the order of Tables 5.1 and 5.2
@@ -66,6 +66,14 @@ def representation_data(env_id: str, train: int, val: int, test: int, length: in
     return RepresentationData(*rollouts.split(train, val, test))
 
 
+def mean_image_error(data: RepresentationData) -> float:
+    """The reconstruction error (Section 5.3) of drawing every test observation as the mean
+    training image: what a model that has learned nothing of the scene's moving parts scores."""
+    test = data.observations("test").numpy()
+    mean_image = np.broadcast_to(data.observations("train").numpy().mean(0), test.shape)
+    return reconstruction_error(mean_image, test)
+
+
 def evaluate_variant(model: Autoencoder, data: RepresentationData) -> dict:
     """Section 5.3 on the test split: reconstruction error, SVR regression error (overall and per
     state dimension; the regressor is fitted on the train split's latents)."""
@@ -76,3 +84,26 @@ def evaluate_variant(model: Autoencoder, data: RepresentationData) -> dict:
     return {"reconstruction": reconstruction_error(reconstruct(model, test_obs), test_obs.numpy()),
             "regression": float(np.sqrt(np.mean(per_dim ** 2))),     # the RMSE over all dimensions
             "regression_per_dim": per_dim}
+
+
+def latent_contents(z_train, z_test, data: RepresentationData, reconstructions=None) -> dict:
+    """What a latent space holds of the physical state (Section 5.3's read-out, relative), for
+    latents of ``data``'s train and test observations (N, J) from any encoder (an AE of this
+    chapter or a joint model's), and, given the test reconstructions, its frame errors.
+
+    Returns ``readout`` (S,): the SVR read-out RMSE of each state dimension over that dimension's
+    standard deviation (0: read off exactly, 1: no better than its mean); ``speed``: the same for
+    |theta_dot| (the last state dimension), which shows whether a space that lacks the velocity
+    holds at least how fast the rod moves (the blur between the frames) without its direction;
+    with ``reconstructions`` (N_test, 6, H, W): ``reconstruction`` (Section 5.3) and the three
+    numbers of ``metrics.frame_errors``.
+    """
+    s_train, s_test = data.states("train"), data.states("test")
+    rmse = svr_regression_error(z_train, s_train, z_test, s_test, per_dimension=True)
+    speed = svr_regression_error(z_train, np.abs(s_train[:, -1:]), z_test, np.abs(s_test[:, -1:]))
+    out = {"readout": rmse / s_test.std(0), "speed": speed / float(np.abs(s_test[:, -1]).std())}
+    if reconstructions is not None:
+        test_obs = data.observations("test").numpy()
+        out["reconstruction"] = reconstruction_error(reconstructions, test_obs)
+        out.update(frame_errors(reconstructions, test_obs))
+    return out

@@ -31,7 +31,9 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     """Write the rows of one chapter (or experiment); each row needs ``quantity`` and ``value``.
 
     ``thesis`` (the thesis's value, or None) and ``note`` are optional; ``provenance`` (e.g. the
-    command, code version and machine of an experiment) is stored as given.
+    command, code version and machine of an experiment) is stored as given. A row's optional
+    ``data`` (a dict of numbers and strings) is kept as it is, for a chapter that draws a record
+    (e.g. a curve over epochs) rather than printing its table.
     """
     clean = []
     for row in rows:
@@ -39,7 +41,8 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
             raise ValueError(f"each row needs 'quantity' and 'value', got {row}")
         clean.append({"quantity": str(row["quantity"]), "value": _plain(row["value"]),
                       "thesis": _plain(row.get("thesis")), "note": str(row.get("note", "")),
-                      **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {})})
+                      **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {}),
+                      **({"data": {str(k): _plain(v) for k, v in row["data"].items()}} if row.get("data") else {})})
     folder = Path(results_dir) if results_dir is not None else default_results_dir()
     path = folder / f"{chapter}.json"
     atomic_write(path, json.dumps({"chapter": chapter, "budget": budget, "seed": seed,

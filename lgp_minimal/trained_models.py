@@ -247,9 +247,24 @@ def validation_figures(recipe: Recipe, history: dict) -> dict:
     return out
 
 
+def cpu_model() -> str:
+    """The processor's name (e.g. "AMD EPYC", "Intel(R) Xeon(R) ..."), or the architecture where
+    the system does not say: torch's CPU kernels differ in speed between vendors, so a time
+    means little without it."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> str:
-    """This machine in words (for the manifest and the chapters' model tables)."""
-    return (f"{platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
+    """This machine in words (for the manifest, the experiment records and the chapters' model
+    tables): the processor, its cores and torch's threads."""
+    return (f"{cpu_model()}, {platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
             f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
 
 

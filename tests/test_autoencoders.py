@@ -245,3 +245,43 @@ def test_an_autoencoder_checkpoint_is_refused_for_another_network_or_other_data(
                               (Autoencoder(3, variational=True, beta=1.0, width=4), obs_train[:-1], "data")):
         with pytest.raises(ValueError, match=f"other settings \\({what}\\)"):
             train_autoencoder(model, data, obs_val, epochs=1, batch_size=8, checkpoint=ckpt, progress=False)
+
+
+def test_frame_errors_tell_a_previous_frame_drawn_at_the_current_angle():
+    from lgp_minimal.metrics import frame_errors
+    from lgp_minimal.rendering import render_pendulum
+
+    theta = np.linspace(0.0, 2.0, 5)
+    now, before = render_pendulum(theta), render_pendulum(theta - 0.3)          # rods 0.3 rad apart
+    obs = np.concatenate([now, before], -1).transpose(0, 3, 1, 2) / 255.0       # (5, 6, 64, 64)
+    exact = frame_errors(obs, obs)
+    assert exact["current"] == exact["previous"] == 0.0
+    blind = obs.copy()
+    blind[:, 3:] = obs[:, :3]                                 # both frames drawn at the current angle
+    got = frame_errors(blind, obs)
+    assert got["current"] == 0.0
+    assert got["previous"] == pytest.approx(got["motion"]) and got["motion"] > 10
+    assert got["motion"] == pytest.approx(reconstruction_error(obs[:, 3:], obs[:, :3]))
+    with pytest.raises(ValueError, match=r"\(B, 6, H, W\)"):
+        frame_errors(obs[:, :3], obs[:, :3])
+
+
+def test_latent_contents_separates_the_velocity_from_the_speed(tmp_path, monkeypatch):
+    """Latents that hold (cos, sin, theta_dot) read the velocity off; latents that hold only its
+    size |theta_dot| (what a decoder that blurs both frames alike can use) read the speed and not
+    the velocity."""
+    from lgp_minimal.data import collect_rollouts
+    from lgp_minimal.representation import RepresentationData, latent_contents
+
+    monkeypatch.setenv("LGP_CACHE", str(tmp_path))
+    data = RepresentationData(*collect_rollouts("lgp/Pendulum-v0", 40, 20, seed=3, progress=False).split(30, 2, 8))
+    s_train, s_test = data.states("train"), data.states("test")
+    full = latent_contents(s_train, s_test, data)
+    assert full["readout"].shape == (3,) and full["readout"].max() < 0.15 and full["speed"] < 0.15
+    blind = lambda s: np.concatenate([s[:, :2], np.abs(s[:, 2:])], 1)
+    speed_only = latent_contents(blind(s_train), blind(s_test), data)
+    assert speed_only["readout"][2] > 0.8 and speed_only["speed"] < 0.2
+    assert speed_only["readout"][:2].max() < 0.15
+    with_frames = latent_contents(s_train, s_test, data, data.observations("test").numpy())
+    assert with_frames["reconstruction"] == 0.0 and with_frames["current"] == 0.0
+    assert with_frames["motion"] > 0

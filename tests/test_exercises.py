@@ -402,6 +402,22 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
 
     with pytest.raises(AssertionError, match="not standardised"):
         check_svr_regression(unscaled)
+    from lgp_minimal.metrics import frame_errors
+    from lgp_minimal.teaching.exercises import check_frame_errors
+
+    check_frame_errors(lambda r, o: frame_errors(r.numpy(), o.numpy()))
+    swap = lambda x: torch.cat([x[:, 3:], x[:, :3]], 1).numpy()                  # i_t-1 read as i_t
+    swapped = lambda r, o: frame_errors(swap(r), swap(o))
+    with pytest.raises(AssertionError, match="frames are swapped"):
+        check_frame_errors(swapped)
+
+    def between_reconstructions(r, o):
+        out = frame_errors(r.numpy(), o.numpy())
+        return {**out, "motion": float((r[:, 3:] - r[:, :3]).pow(2).flatten(1).sum(-1).mean())}
+    with pytest.raises(AssertionError, match="between the reconstructed frames"):
+        check_frame_errors(between_reconstructions)
+    with pytest.raises(AssertionError, match="exactly the keys"):
+        check_frame_errors(lambda r, o: (1.0, 2.0, 3.0))
 
     # 5.7: evidence and image errors
     check_set_evidence(lambda m, o, a, o2: m.gp_dynamics.set_data(m.encode(o), a, m.encode(o2)))

@@ -1,6 +1,7 @@
 """Checkers of the representation-learning exercises (Section 5.5,
 exercises/05_5_representation_learning_exercises.ipynb): the metrics of Section 5.3,
-``check_reconstruction_error``, ``check_svr_regression``."""
+``check_reconstruction_error``, ``check_svr_regression``, and the frame errors that tell a latent
+space without the velocity, ``check_frame_errors``."""
 from __future__ import annotations
 
 from typing import Callable
@@ -8,8 +9,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ...metrics import svr_regression_error
-from .compare import DT, call_student, compare
+from ...metrics import frame_errors, svr_regression_error
+from .compare import DT, CheckFailed, call_student, compare
 from .fixtures import images
 
 
@@ -57,3 +58,37 @@ def check_svr_regression(student_regression: Callable, n_cases: int = 3, seed: i
                            "the RMSEs of the dimensions are averaged instead of one RMSE over all "
                            "points and dimensions": torch.tensor(per_dim.mean(), dtype=DT)})
     print(f"check_svr_regression: correct on {n_cases} random cases")
+
+
+def check_frame_errors(student_frame_errors: Callable, n_cases: int = 5, seed: int = 22) -> None:
+    """Check ``student_frame_errors(reconstructions (B, 6, 64, 64), observations (B, 6, 64, 64))``
+    -> dict with ``current``, ``previous`` and ``motion`` (floats) against ``metrics.frame_errors``:
+    the reconstruction error of i_t (channels 0-2) and of i_{t-1} (channels 3-5), each summed over
+    the frame's pixels and averaged over the batch, and the same error between the observed i_t and
+    i_{t-1}."""
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(n_cases):
+        B = int(torch.randint(2, 6, (1,), generator=g))
+        rec, obs = images(g, B, 6, 64, 64), images(g, B, 6, 64, 64)
+        expected = frame_errors(rec.numpy(), obs.numpy())
+        got = call_student(student_frame_errors, rec, obs)
+        if not isinstance(got, dict) or set(got) != {"current", "previous", "motion"}:
+            raise CheckFailed("return a dict with exactly the keys 'current', 'previous' and 'motion', got "
+                              + (f"the keys {sorted(got)}" if isinstance(got, dict) else type(got).__name__))
+        sse = lambda a, b: float((a - b).pow(2).flatten(1).sum(-1).mean())
+        slips = {"current": {"the frames are swapped (i_t is channels 0-2 of o_t = [i_t, i_t-1])":
+                             sse(rec[:, 3:], obs[:, 3:]),
+                             "the error is averaged over the pixels instead of summed":
+                             float((rec[:, :3] - obs[:, :3]).pow(2).mean())},
+                 "previous": {"the frames are swapped (i_t-1 is channels 3-5)": sse(rec[:, :3], obs[:, :3]),
+                              "the error is averaged over the pixels instead of summed":
+                              float((rec[:, 3:] - obs[:, 3:]).pow(2).mean())},
+                 "motion": {"the motion is measured between the reconstructed frames, not the observed ones":
+                            sse(rec[:, 3:], rec[:, :3]),
+                            "the motion is measured between a reconstruction and an observation":
+                            sse(rec[:, 3:], obs[:, :3])}}
+        for key in ("current", "previous", "motion"):
+            compare(f"frame_errors['{key}']", torch.tensor(float(got[key]), dtype=DT),
+                    torch.tensor(expected[key], dtype=DT), f"a batch of B={B} observations", rtol=1e-5,
+                    diagnoses={k: torch.tensor(v, dtype=DT) for k, v in slips[key].items()})
+    print(f"check_frame_errors: correct on {n_cases} random batches")
