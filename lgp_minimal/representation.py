@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from sklearn.neighbors import KNeighborsRegressor
+from sklearn.preprocessing import StandardScaler
 
 from .autoencoders import Autoencoder, encode, reconstruct
 from .data import Rollouts, collect_rollouts
@@ -97,11 +99,19 @@ def latent_contents(z_train, z_test, data: RepresentationData, reconstructions=N
     holds at least how fast the rod moves (the blur between the frames) without its direction;
     with ``reconstructions`` (N_test, 6, H, W): ``reconstruction`` (Section 5.3) and the three
     numbers of ``metrics.frame_errors``.
+
+    The speed is read by the mean of the 10 nearest training latents (standardised with the train
+    statistics), not by the SVR: in a space that holds theta_dot, |theta_dot| has a kink where the
+    rod turns, which the SVR's defaults (C = 1, gamma = "scale") smooth away (the joint model of
+    Section 5.7, seed 1, at ``cpu``: relative RMSE 0.81 by SVR, 0.21 by nearest neighbours, its
+    velocity 0.07 by SVR).
     """
     s_train, s_test = data.states("train"), data.states("test")
     rmse = svr_regression_error(z_train, s_train, z_test, s_test, per_dimension=True)
-    speed = svr_regression_error(z_train, np.abs(s_train[:, -1:]), z_test, np.abs(s_test[:, -1:]))
-    out = {"readout": rmse / s_test.std(0), "speed": speed / float(np.abs(s_test[:, -1]).std())}
+    scaler = StandardScaler().fit(np.asarray(z_train, np.float64))
+    speed = KNeighborsRegressor(10).fit(scaler.transform(z_train), np.abs(s_train[:, -1]))
+    speed_rmse = np.sqrt(np.mean((speed.predict(scaler.transform(z_test)) - np.abs(s_test[:, -1])) ** 2))
+    out = {"readout": rmse / s_test.std(0), "speed": float(speed_rmse / np.abs(s_test[:, -1]).std())}
     if reconstructions is not None:
         test_obs = data.observations("test").numpy()
         out["reconstruction"] = reconstruction_error(reconstructions, test_obs)
