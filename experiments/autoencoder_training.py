@@ -24,7 +24,9 @@ at that value draws the average scene and nothing that moves).
 
 One seed (the first AE seed) per setting, looked at ten times during its training (once at a
 budget of fewer than 20 epochs); each run resumes from its checkpoint in the cache when rerun, and
-the weights of every look are kept there, so a rerun measures again without training again.
+the weights of every look are kept there, so a rerun measures again without training again (the
+measurements of each look are cached beside them, in ``.looks.json`` files: delete those after
+changing a measure).
 
 It writes ``experiments/results/autoencoder_training.json``, which chapter 5.5 renders.
 
