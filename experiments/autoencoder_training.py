@@ -24,9 +24,7 @@ at that value draws the average scene and nothing that moves).
 
 One seed (the first AE seed) per setting, looked at ten times during its training (once at a
 budget of fewer than 20 epochs); each run resumes from its checkpoint in the cache when rerun, and
-the weights of every look are kept there, so a rerun measures again without training again (the
-measurements of each look are cached beside them, in ``.looks.json`` files: delete those after
-changing a measure).
+the weights of every look are kept there, so a rerun measures again without training again.
 
 It writes ``experiments/results/autoencoder_training.json``, which chapter 5.5 renders.
 
@@ -34,19 +32,17 @@ It writes ``experiments/results/autoencoder_training.json``, which chapter 5.5 r
 """
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import torch
 
 from lgp_minimal import get_device
-from lgp_minimal.autoencoders import Autoencoder, encode, reconstruct, train_autoencoder
+from lgp_minimal.autoencoders import Autoencoder, train_autoencoder
 from lgp_minimal.checkpoint import read_checkpoint, save_checkpoint
 from lgp_minimal.data import cache_dir
-from lgp_minimal.files import atomic_write
 from lgp_minimal.recipes import (CARTPOLE, PENDULUM, autoencoder_recipe, joint_recipe,
                                  representation_spec, rollouts)
-from lgp_minimal.representation import RepresentationData, latent_contents, mean_image_error
+from lgp_minimal.representation import (RepresentationData, autoencoder_contents, latent_contents,
+                                         mean_image_error)
 from lgp_minimal.results import run_experiment
 from lgp_minimal.store import artefact_key
 from lgp_minimal.trained_models import get_model
@@ -80,11 +76,6 @@ def row(env: str, name: str, epoch, seen, found: dict, baseline: float) -> dict:
     return {"quantity": f"{label}: velocity read-out (relative)", "value": float(r[-1]), "note": note, "data": data}
 
 
-def look(model: Autoencoder, data: RepresentationData) -> dict:
-    z_train, z_test = encode(model, data.observations("train")), encode(model, data.observations("test"))
-    return latent_contents(z_train, z_test, data, reconstruct(model, data.observations("test")))
-
-
 def measure(budget) -> list[dict]:
     device = get_device()
     rows = []
@@ -101,7 +92,7 @@ def measure(budget) -> list[dict]:
         c = stored.config
         record(env, f"{variant} of the book (width {c['width']}, batch {c['batch_size']}, {c['epochs']} epochs)",
                None, c["epochs"] * len(book_data[env].observations("train")),
-               look(get_model(stored, device=device, progress=False).model, book_data[env]))
+               autoencoder_contents(get_model(stored, device=device, progress=False).model, book_data[env]))
     for env, variant, name, changes in settings(budget):
         c = autoencoder_recipe(env, variant, budget, budget.ae_seeds[0]).config
         run = {**c, **{k: v for k, v in changes.items() if k != "length"}}
@@ -112,25 +103,19 @@ def measure(budget) -> list[dict]:
         key = artefact_key({"run": {k: v for k, v in run.items() if k != "epochs"}, "length": changes.get("length")})
         path = cache_dir() / "experiments" / "autoencoder_training" / f"{key}.pt"
         train_obs, val_obs = data.observations("train"), data.observations("val")
-        looked = json.loads(path.with_suffix(".looks.json").read_text()) if path.with_suffix(".looks.json").exists() else {}
         looks = max(1, min(10, budget.ae_epochs // 2))            # 10 at cpu, 1 at ci
         for epoch in np.linspace(0, run["epochs"], looks + 1).round().astype(int)[1:].tolist():
-            # the weights at each look are kept, so that a changed measurement never needs retraining
+            # the weights at each look are kept, so that a rerun measures again without training
             weights = path.with_name(f"{path.stem}-epoch-{epoch}.pt")
-            if str(epoch) not in looked:          # a rerun reads the looks its checkpoint has passed
-                torch.manual_seed(run["seed"])                       # as trained_models.train does
-                model = Autoencoder(run["latent_dim"], variational=run["variational"], beta=run["beta"],
-                                    width=run["width"])
-                if not weights.exists():
-                    train_autoencoder(model, train_obs, val_obs, epochs=epoch, batch_size=run["batch_size"],
-                                      lr=run["lr"], seed=run["seed"], checkpoint=path, device=device,
-                                      progress=False)
-                    save_checkpoint({"model": read_checkpoint(path)["model"]}, weights)
-                model.load_state_dict(read_checkpoint(weights)["model"])
-                found = look(model.eval(), data)
-                looked[str(epoch)] = {k: np.asarray(v).tolist() for k, v in found.items()}
-                atomic_write(path.with_suffix(".looks.json"), json.dumps(looked).encode())
-            found = {k: np.asarray(v) if k == "readout" else v for k, v in looked[str(epoch)].items()}
+            torch.manual_seed(run["seed"])                           # as trained_models.train does
+            model = Autoencoder(run["latent_dim"], variational=run["variational"], beta=run["beta"],
+                                width=run["width"])
+            if not weights.exists():
+                train_autoencoder(model, train_obs, val_obs, epochs=epoch, batch_size=run["batch_size"],
+                                  lr=run["lr"], seed=run["seed"], checkpoint=path, device=device, progress=False)
+                save_checkpoint({"model": read_checkpoint(path)["model"]}, weights)
+            model.load_state_dict(read_checkpoint(weights)["model"])
+            found = autoencoder_contents(model.eval(), data)
             record(env, f"{variant}, {name}", epoch, epoch * len(train_obs), found)
     for seed in budget.joint_seeds:
         joint = get_model(joint_recipe(PENDULUM, budget, seed), device=device, progress=False).model

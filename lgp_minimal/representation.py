@@ -113,7 +113,14 @@ def latent_contents(z_train, z_test, data: RepresentationData, reconstructions=N
     speed_rmse = np.sqrt(np.mean((speed.predict(scaler.transform(z_test)) - np.abs(s_test[:, -1])) ** 2))
     out = {"readout": rmse / s_test.std(0), "speed": float(speed_rmse / np.abs(s_test[:, -1]).std())}
     if reconstructions is not None:
-        test_obs = data.observations("test").numpy()
-        out["reconstruction"] = reconstruction_error(reconstructions, test_obs)
-        out.update(frame_errors(reconstructions, test_obs))
+        out.update(frame_errors(reconstructions, data.observations("test").numpy()))
+        out["reconstruction"] = out["current"] + out["previous"]      # the two frames' sums together
     return out
+
+
+def autoencoder_contents(model: Autoencoder, data: RepresentationData) -> dict:
+    """:func:`latent_contents` of an autoencoder on ``data``: its latents of the train and test
+    observations and its reconstructions of the test ones."""
+    test_obs = data.observations("test")
+    return latent_contents(encode(model, data.observations("train")), encode(model, test_obs), data,
+                           reconstruct(model, test_obs))

@@ -35,6 +35,7 @@ from .transfer import check_plan_error, check_update_evidence
 __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterior", "check_mll",
            "check_sod_terms", "check_logistic_lr", "check_mm_mean", "check_cem_refit", "check_mpc_loop",
            "check_stack_frames", "check_cartpole_reward", "check_reconstruction_error",
-           "check_svr_regression", "check_frame_errors", "check_dynamics_mean", "check_mean_propagation", "check_set_evidence",
+           "check_svr_regression", "check_frame_errors", "check_dynamics_mean", "check_mean_propagation",
+           "check_set_evidence",
            "check_image_errors", "check_reward_data", "check_latent_mpc_action", "check_update_evidence",
            "check_plan_error"]

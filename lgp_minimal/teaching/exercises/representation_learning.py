@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ...metrics import frame_errors, svr_regression_error
+from ...metrics import frame_errors, reconstruction_error, svr_regression_error
 from .compare import DT, CheckFailed, call_student, compare
 from .fixtures import images
 
@@ -75,7 +75,7 @@ def check_frame_errors(student_frame_errors: Callable, n_cases: int = 5, seed: i
         if not isinstance(got, dict) or set(got) != {"current", "previous", "motion"}:
             raise CheckFailed("return a dict with exactly the keys 'current', 'previous' and 'motion', got "
                               + (f"the keys {sorted(got)}" if isinstance(got, dict) else type(got).__name__))
-        sse = lambda a, b: float((a - b).pow(2).flatten(1).sum(-1).mean())
+        sse = lambda a, b: reconstruction_error(a.numpy(), b.numpy())
         slips = {"current": {"the frames are swapped (i_t is channels 0-2 of o_t = [i_t, i_t-1])":
                              sse(rec[:, 3:], obs[:, 3:]),
                              "the error is averaged over the pixels instead of summed":
