@@ -16,10 +16,14 @@ $(BIN)/.installed: requirements.txt pyproject.toml
 book: $(BIN)/.installed
 	$(BIN)/python -m lgp_minimal book --budget $(BUDGET) $(if $(DEVICE),--device $(DEVICE))
 
-## make test: the whole suite (library units, notebooks through nbval at the ci budget, exercises)
+## make test [TEST_WORKERS=n]: the whole suite (library units, notebooks through nbval at the ci
+## budget, exercises), one pytest-xdist worker per core (default), each running whole files with
+## one torch thread; TEST_WORKERS=0 runs it in one process
+TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; print(os.cpu_count() or 1)")
 test: $(BIN)/.installed
-	MPLBACKEND=Agg SDL_VIDEODRIVER=dummy LGP_BUDGET=ci $(BIN)/python -m pytest tests book solutions \
-		--nbval-lax --nbval-current-env -p no:cacheprovider
+	MPLBACKEND=Agg SDL_VIDEODRIVER=dummy LGP_BUDGET=ci $(if $(filter-out 0 1,$(TEST_WORKERS)),OMP_NUM_THREADS=1) \
+		$(BIN)/python -m pytest tests book solutions --nbval-lax --nbval-current-env -p no:cacheprovider \
+		$(if $(filter-out 0,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile)
 
 ## make models [BUDGET=cpu] [DEVICE=cuda]: retrain the stored models from scratch into models/
 models: $(BIN)/.installed

@@ -107,7 +107,7 @@ BUDGETS: dict[str, Budget] = {
         # joint_epochs: with 150, chapter 5.7's Fig. 5.20 headline (the joint model's 10-step error
         # below the separate model's 1-step error) failed for seed 1; with 250 it holds for both.
         joint_sequences=100, joint_transitions=30, joint_epochs=250, gp_evidence=1000,
-        joint_batch_size=256, joint_seeds=(1, 2),
+        joint_batch_size=256, joint_seeds=(1, 2, 3),
         cem_horizon=20, cem_iterations=10, cem_candidates=1000, cem_elites=100, control_steps=100,
         mm_planning_evidence=200, mm_candidates=100, mm_iterations=5, control_episodes=5,
         transfer_rollouts=30, on_policy_rounds=2,

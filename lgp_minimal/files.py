@@ -5,13 +5,21 @@ interrupted write never leaves half a file that a later run would read, and two 
 the same entry (a book build beside the tests) never share a temporary file. A long run calls
 :func:`ensure_writable` before its work, so a read-only folder fails at once instead of after an
 hour of training; folders named by environment variables go through :func:`env_path`.
+:func:`exclusive` lets one process at a time produce an entry that several may ask for at once
+(two notebooks, or two test workers, that need the same model).
 """
 from __future__ import annotations
 
 import hashlib
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:                          # Windows: no advisory locks; entries are still atomic
+    fcntl = None
 
 
 _UMASK = os.umask(0o022)                     # read once (os.umask can only be read by setting it)
@@ -76,3 +84,27 @@ def ensure_writable(folder: str | Path, what: str, fix: str) -> Path:
         raise NotWritableError(f"cannot write {what} in {folder} ({err.strerror or err}); "
                                f"{fix}") from err
     return folder
+
+
+@contextmanager
+def exclusive(lock_path: str | Path):
+    """Hold an advisory lock on ``lock_path`` (created if missing) for the ``with`` block: a second
+    process entering the block for the same path waits until the first leaves it, then finds what
+    the first wrote. Where locks are not available (no ``fcntl``, or a folder that cannot be
+    written) the block runs unlocked: atomic writes still keep every file whole."""
+    handle = None
+    if fcntl is not None:
+        try:
+            Path(lock_path).parent.mkdir(parents=True, exist_ok=True)
+            handle = open(lock_path, "a")
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:
+            if handle is not None:
+                handle.close()
+            handle = None
+    try:
+        yield
+    finally:
+        if handle is not None:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()

@@ -32,7 +32,7 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
 
     ``thesis`` (the thesis's value, or None) and ``note`` are optional; ``provenance`` (e.g. the
     command, code version and machine of an experiment) is stored as given. A row's optional
-    ``data`` (a dict of numbers and strings) is kept as it is, for a chapter that draws a record
+    ``data`` (a dict of numbers, strings and lists of them) is kept as it is, for a chapter that draws a record
     (e.g. a curve over epochs) rather than printing its table.
     """
     clean = []
@@ -56,6 +56,8 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
 def _plain(v):
     if v is None or isinstance(v, str):
         return v
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
     try:
         return float(v)
     except (TypeError, ValueError):

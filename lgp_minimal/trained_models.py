@@ -33,7 +33,7 @@ from .checkpoint import read_checkpoint
 from .data import CACHE_ENV_VAR, cache_dir
 from .dynamics import GPDynamics, transitions
 from .latent_model import LatentGPDynamics
-from .files import ensure_writable
+from .files import ensure_writable, exclusive
 from .latent_training import new_latent_model, train_joint, train_separate
 from .recipes import (GP_FIT, NETWORK_KINDS, STORED_BUDGET, Recipe, RepresentationData, book_recipes,
                       rollouts, training_config)
@@ -81,6 +81,14 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
             model, history = from_payload(recipe, payload, device, progress)
             return Obtained(recipe, model, history, "store", entry["trained"]["seconds"],
                             entry["trained"]["machine"])
+    # one process at a time trains or fits a recipe; another that asks for it meanwhile waits,
+    # then loads the result from the cache
+    with exclusive(cache_dir() / "locks" / f"{recipe.key}.lock"):
+        return _from_cache_or_trained(recipe, device, progress, use_store, checkpoints)
+
+
+def _from_cache_or_trained(recipe: Recipe, device, progress: bool, use_store: bool,
+                           checkpoints: Path | None) -> Obtained:
     if recipe.kind not in NETWORK_KINDS:             # a GP fit: cached in the store's format
         folder = cache_dir() / "fits"
         try:

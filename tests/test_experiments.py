@@ -68,3 +68,48 @@ def test_the_shipped_experiment_records_are_the_cpu_budget_s_and_complete():
         assert record["budget"] == "cpu", record["budget"]
         assert all(np.isfinite(row["value"]) for row in record["rows"])
     assert {p.stem for p in EXPERIMENTS_DIR.glob("*.json")} == {p.stem for p in EXPERIMENTS}
+
+
+def test_first_up_is_the_first_step_within_the_angle_of_upright():
+    from lgp_minimal.swing_up import first_up
+    states = np.zeros((5, 2))
+    states[:, 0] = [np.pi, 1.0, 2 * np.pi + 0.4, 0.1, -0.1]   # 0.4 rad (23 degrees), wrapped once
+    assert first_up({"states": states}) == 2
+    assert first_up({"states": states}, degrees=10) == 3
+    assert first_up({"states": states[:2]}) is None
+
+
+def test_at_rest_observations_show_the_angle_in_two_identical_frames():
+    from lgp_minimal.swing_up import at_rest_observations
+    obs = at_rest_observations(gymnasium.make("lgp/Pendulum-v0"), [0.0, 90.0])
+    assert obs.shape == (2, 6, 64, 64)
+    assert np.array_equal(obs[:, :3], obs[:, 3:])              # i_t = i_t-1: zero velocity
+    assert not np.array_equal(obs[0], obs[1])
+
+
+def test_the_swing_up_study_returns_cached_rows_without_running_episodes(tmp_path, monkeypatch):
+    import json
+
+    from lgp_minimal import swing_up
+    budget = get_budget("ci")
+    agents = swing_up.study_agents(budget)
+    assert [a for a, _, _ in agents][:2] == ["CEM on the true dynamics", "GP dynamics on physical states"]
+    assert len(agents) == 2 + len(budget.joint_seeds)
+    for i, (agent, _, recipe) in enumerate(agents):
+        row = {"quantity": agent, "value": float(i), "data": {"agent": agent}}
+        (tmp_path / f"{swing_up.row_key(agent, recipe, budget)}.json").write_text(json.dumps(row))
+
+    def no_episodes(*args, **kwargs):
+        raise AssertionError("a cached row was computed again")
+    monkeypatch.setattr(swing_up, "run_episodes", no_episodes)
+    rows = swing_up.swing_up_study(budget, cache=tmp_path)
+    assert [r["value"] for r in rows] == [float(i) for i in range(len(agents))]
+    other = budget.replace(control_episodes=budget.control_episodes + 1)     # another study: other keys
+    assert swing_up.row_key(agents[0][0], None, other) != swing_up.row_key(agents[0][0], None, budget)
+
+
+def test_a_record_row_keeps_lists_of_numbers_in_its_data(tmp_path):
+    save_result("lists", [{"quantity": "q", "value": 1, "data": {"returns": [1, 2.5], "first_up": [3, None]}}],
+                budget="ci", seed=0, wall_time_s=1.0, results_dir=tmp_path)
+    data = load_record("lists", tmp_path)["rows"][0]["data"]
+    assert data == {"returns": [1.0, 2.5], "first_up": [3.0, None]}

@@ -149,6 +149,25 @@ def test_a_damaged_cached_fit_is_fitted_again(tmp_store, tmp_path):
     assert again.source == "trained" and weights_equal(again.model, first.model)
 
 
+def test_a_second_process_waits_for_the_one_training_a_model_and_loads_its_result(tmp_store, tmp_path):
+    import subprocess
+    import sys
+
+    recipe = recipes.physical_gp_recipe("lgp/Pendulum-v0", tiny_budget())
+    lock, released = tmp_path / "cache" / "locks" / f"{recipe.key}.lock", tmp_path / "released"
+    # a process that holds the lock, as one fitting the model would, and marks when it lets go
+    holder = subprocess.Popen([sys.executable, "-c", "import pathlib, sys, time; from lgp_minimal.files import exclusive\n"
+                               "with exclusive(sys.argv[1]):\n    print('held', flush=True); time.sleep(2)\n"
+                               "    pathlib.Path(sys.argv[2]).write_text('done')", str(lock), str(released)],
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    first = get_model(recipe, progress=False)
+    assert released.exists(), "get_model went on while another process held the model's lock"
+    holder.wait()
+    again = get_model(recipe, progress=False)
+    assert first.source == "trained" and again.source == "cache" and weights_equal(again.model, first.model)
+
+
 def test_a_stored_model_is_served_only_for_its_own_settings_and_not_when_retraining(tmp_store, monkeypatch):
     budget = tiny_budget()
     recipe = autoencoder_recipe("lgp/Pendulum-v0", "VAE", budget, 0)
