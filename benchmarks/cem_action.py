@@ -14,9 +14,15 @@ With ``--candidates J`` above ``posterior.MEAN_BLOCK`` (1024), e.g. the thesis's
 is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
 blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once (``block=J``).
 
-Target: the fast float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
-episode of chapter 5.8 takes minutes, not hours). Chapters 4.7 and 5.8 print their times and
-assert nothing on them.
+The limit of the exact planner on this CPU: one action evaluates I x H x E x J x N kernel
+exponentials (6 x 10^8 at the sizes above), so it takes at least that many exponentials' time.
+The benchmark times float32 ``torch.exp2`` (the kernel ``predict_mean`` uses; ``torch.exp`` beside
+it, which an MKL build of torch hands to MKL: more than twice as slow on AMD processors) on 10^6
+numbers in cache-sized blocks, prints that limit, and the fast float32 action's ratio to it.
+
+Targets: the fast float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
+episode of chapter 5.8 takes minutes, not hours), and at most 1.5 times the exponentials' limit.
+Chapters 4.7 and 5.8 print their times and assert nothing on them.
 
     python benchmarks/cem_action.py [--repeats 5] [--candidates 1000]
 """
@@ -35,9 +41,26 @@ from lgp_minimal.control import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.planning import CEMConfig, cem
+from lgp_minimal.trained_models import machine
 from lgp_minimal.true_dynamics import observed_reward
 
 TARGET_S_PER_ACTION = 2.0              # fast float32 at J = 1000, H = 20, I = 10, N = 1000
+TARGET_LIMIT_RATIO = 1.5               # ... and within this factor of the exponentials' limit
+
+
+def exponential_seconds(fn, repeats: int = 20) -> float:
+    """Median seconds of ``fn`` on 10^6 float32 numbers, as 8 in-place blocks of 125 x 1000 (the
+    size of the K_* blocks of one GP at J = 1000 stays in cache the same way)."""
+    blocks = [torch.randn(125, 1000) - 3.0 for _ in range(8)]      # log k values: mostly below 0
+    out = torch.empty(125, 1000)
+    fn(blocks[0], out)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for b in blocks:
+            fn(b, out)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 class Plain:
@@ -74,8 +97,20 @@ def main():
     model.fit(*transitions(data.states, data.actions), iterations=50, progress=False)
     reward = observed_reward(gymnasium.make("lgp/Pendulum-v0"))
     s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
-    print(f"N={model.gp.train_x.shape[0]}, J={J}, H=20, I=10, K=100, torch threads "
-          f"{torch.get_num_threads()}, median of {args.repeats} actions")
+    N, E = model.gp.train_x.shape[0], 3
+    blas = next((part.split("=")[1] for part in torch.__config__.show().replace(",", " ").split()
+                 if part.startswith("BLAS_INFO=")), "unknown")
+    print(f"{machine()}; BLAS {blas}; CPU capability {torch.backends.cpu.get_cpu_capability()}")
+    print(f"N={N}, J={J}, H=20, I=10, K=100, torch threads {torch.get_num_threads()}, median of "
+          f"{args.repeats} actions")
+    per_million = {name: exponential_seconds(fn) for name, fn in
+                   (("torch.exp2", lambda b, out: torch.exp2(b, out=out)),
+                    ("torch.exp", lambda b, out: torch.exp(b, out=out)))}
+    count = config.iterations * config.horizon * E * J * N
+    limit = count / 1e6 * per_million["torch.exp2"]
+    print(f"float32 exponentials of 10^6 numbers: torch.exp2 {1e3 * per_million['torch.exp2']:.2f} ms, "
+          f"torch.exp {1e3 * per_million['torch.exp']:.2f} ms; one action needs {count:.1e} of them: "
+          f"limit {limit:.3f} s per action")
     rows = [("fast predict_mean float64", Fast(model, torch.float64, block)),
             ("fast predict_mean float32", Fast(model, torch.float32, block))]
     if J <= block:
@@ -92,9 +127,13 @@ def main():
             times.append(time.perf_counter() - t0)
         median = statistics.median(times)
         target = ""
-        if name == "fast predict_mean float32" and J == 1000:
-            target = (f"  (target <= {TARGET_S_PER_ACTION:g} s: "
-                      f"{'met' if median <= TARGET_S_PER_ACTION else 'NOT met'})")
+        if name == "fast predict_mean float32":
+            ratio = median / limit
+            target = (f"  {ratio:.2f} x the limit (target <= {TARGET_LIMIT_RATIO:g}: "
+                      f"{'met' if ratio <= TARGET_LIMIT_RATIO else 'NOT met'})")
+            if J == 1000:
+                target += (f"; target <= {TARGET_S_PER_ACTION:g} s: "
+                           f"{'met' if median <= TARGET_S_PER_ACTION else 'NOT met'}")
         print(f"{name:40s} {median:7.3f} s per action{target}")
     first = list(plans.values())
     print(f"max |first action| difference between the plans (same seed): "

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable
 
+import math
+
 import torch
 
 from .kernels import log_rbf_features, rbf
@@ -25,6 +27,7 @@ from .mll import mll_forward
 # buffer, which keeps K_* in cache instead of allocating E M N numbers per call
 # (benchmarks/cem_action.py --candidates 10000 times both).
 MEAN_BLOCK = 1024
+LOG2_E = 1.0 / math.log(2.0)          # exp(a) = 2^(a log2(e))
 
 
 
@@ -101,9 +104,15 @@ class Posterior:
         gradients: x_star (M, D) -> (M, E), computed in ``dtype`` (default the GP's).
 
         log k(x_*, x_n) is a dot product of features (``kernels.log_rbf_features``), so per
-        output GP the M x N block of K_* is one matmul and one exp, and K_*^T alpha one
+        output GP the M x N block of K_* is one matmul and one exponential, and K_*^T alpha one
         matrix-vector product, into one reused buffer of ``block`` rows (K_* stays in cache and
-        no E M N numbers are allocated per call). Up to ``block`` inputs there is one block."""
+        no E M N numbers are allocated per call). Up to ``block`` inputs there is one block.
+
+        The exponential is taken as 2^(log2(e) log k): the training features carry the factor
+        log2(e) (computed once), and ``torch.exp2`` runs torch's own vectorised kernel on every
+        x86 CPU, where ``torch.exp`` of an MKL build calls MKL's, which is more than twice as slow
+        on AMD processors (``benchmarks/cem_action.py`` times both). The product rounds the
+        exponent once more: a relative difference of a few float32 ulps times |log k|."""
         if not (isinstance(block, int) and block >= 1):
             raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
         dtype = dtype or self.train_x.dtype
@@ -117,16 +126,17 @@ class Posterior:
             for i in range(0, M, block):
                 K = buffer[:min(block, M - i)]
                 for e in range(E):     # one GP at a time: one matmul, exp and matrix-vector product
-                    torch.mm(query[e, i:i + block], train_features[e], out=K).exp_()
+                    torch.mm(query[e, i:i + block], train_features[e], out=K).exp2_()
                     torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + block])
             return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
 
     def _mean_terms(self, dtype: torch.dtype):
-        """The training side of ``predict_mean`` in ``dtype``, computed once per dtype."""
+        """The training side of ``predict_mean`` in ``dtype``, computed once per dtype: the
+        training features times log2(e), so that their products with the query's are log2 k."""
         cache = self.__dict__.setdefault("_mean_terms_by_dtype", {})
         if dtype not in cache:
             with torch.no_grad():
-                features = log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
+                features = LOG2_E * log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
                 cache[dtype] = (features.to(dtype).mT.contiguous(),            # (E, D + 2, N)
                                 self.alpha.to(dtype).unsqueeze(-1))            # (E, N, 1)
         return cache[dtype]
