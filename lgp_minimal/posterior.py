@@ -11,11 +11,10 @@ Thesis: Sections 3.3 (Eq. 3.3.11), 4.2, 4.6. Shapes: N training points, M test p
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable
-
-import math
 
 import torch
 
