@@ -157,6 +157,9 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
                                             "processClass": "tex2jax_process|mathjax_process|math|output_area"},
                                 "HTML-CSS": {"availableFonts": ["STIX-Web"], "preferredFont": "STIX-Web",
                                              "webFont": "STIX-Web", "imageFont": None}},
+            # Markdown outputs (the chapters' result tables, display(Markdown(...))) through the MyST
+            # parser, which knows tables; myst-nb's default, CommonMark, prints them as pipe text
+            "nb_render_markdown_format": "myst",
             "nb_ipywidgets_js": {},
             "html_static_path": ["_static"],
             "html_extra_path": ["_extra"],
