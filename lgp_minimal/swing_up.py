@@ -91,6 +91,27 @@ def _row(agent: str, role: str, seed, data: dict, thesis) -> dict:
             "thesis": thesis, "note": note, "data": {"agent": agent, "role": role, "seed": seed, **data}}
 
 
+def _study_row(agent: str, role: str, recipe, env, budget: Budget, device, reward_seed: int) -> dict:
+    """The row of one agent of :func:`study_agents`: its episodes run and summarised (a latent
+    agent's with its diagnosis), with the machine that ran them (float32 planning may round
+    differently on another)."""
+    latent = None
+    if recipe is None:
+        model, reward = TrueDynamics(env), observed_reward(env)
+    elif recipe.kind == "physical_gp":
+        model, reward = get_model(recipe, device=device, progress=False).model, observed_reward(env)
+    else:
+        latent = latent_agent(recipe, device=device, reward_seed=reward_seed)
+        model, reward = latent.model, latent.reward
+    data = {**summarise(run_episodes(env, model, reward, budget)), "machine": machine()}
+    if latent is None:
+        thesis, seed = (None if recipe is None else THESIS_RETURNS["physical"]), None
+    else:
+        data.update(diagnose(latent, env))
+        thesis, seed = THESIS_RETURNS["latent"], recipe.config["seed"]
+    return _row(agent, role, seed, data, thesis)
+
+
 def study_agents(budget: Budget) -> list[tuple[str, str, object]]:
     """(agent, role, recipe or None) of Table 5.4's rows: the simulator, the physical GP, and the
     latent agent of every joint seed."""
@@ -119,26 +140,13 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
     report: called with each finished row (e.g. ``print``).
     """
     env = gymnasium.make(PENDULUM)
-    true_reward = observed_reward(env)
     rows = []
     for agent, role, recipe in study_agents(budget):
         path = None if cache is None else Path(cache) / f"{row_key(agent, recipe, budget, reward_seed)}.json"
         if path is not None and path.is_file():
             row = json.loads(path.read_text())
         else:
-            if recipe is None:
-                data = summarise(run_episodes(env, TrueDynamics(env), true_reward, budget))
-                thesis, seed = None, None
-            elif recipe.kind == "physical_gp":
-                model = get_model(recipe, device=device, progress=False).model
-                data = summarise(run_episodes(env, model, true_reward, budget))
-                thesis, seed = THESIS_RETURNS["physical"], None
-            else:
-                latent = latent_agent(recipe, device=device, reward_seed=reward_seed)
-                data = {**summarise(run_episodes(env, latent.model, latent.reward, budget)), **diagnose(latent, env)}
-                thesis, seed = THESIS_RETURNS["latent"], recipe.config["seed"]
-            # the machine that ran the episodes (float32 planning may round differently on another)
-            row = _row(agent, role, seed, {**data, "machine": machine()}, thesis)
+            row = _study_row(agent, role, recipe, env, budget, device, reward_seed)
             if path is not None:
                 atomic_write(path, json.dumps(row).encode())
         rows.append(row)
