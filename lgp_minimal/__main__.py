@@ -62,7 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     gr.add_argument("submissions", type=Path, help="a folder with one subfolder of notebooks per student")
     gr.add_argument("--solutions-dir", type=Path, default=REPO_ROOT / "solutions")
     gr.add_argument("--timeout", type=int, default=120, help="seconds per cell before it is interrupted")
-    gr.add_argument("--out", type=Path, default=None, help="the CSV (default: SUBMISSIONS/grades.csv)")
+    gr.add_argument("--out", type=Path, default=None,
+                    help="the CSV (default: SUBMISSIONS-grades.csv beside the folder); never inside the "
+                         "submissions, never over a file that is not an earlier grades.csv")
     args = parser.parse_args(argv)
 
     if args.command == "book":
@@ -81,15 +83,15 @@ def main(argv: list[str] | None = None) -> int:
         except NotWritableError as err:
             parser.error(str(err))
     if args.command == "grade":
-        from .teaching.grading import grade, summary_table
+        from .teaching.grading import default_out, grade, summary_table
 
         try:
             rows = grade(args.submissions, args.solutions_dir, args.out, args.timeout)
         except ValueError as err:
             parser.error(str(err))
         print(summary_table(rows))
-        print(f"\none row per check: {args.out or args.submissions / 'grades.csv'}")
-        return 0
+        print(f"\none row per check: {args.out or default_out(args.submissions)}")
+        return 130 if rows and rows[-1].check == "interrupted" else 0
     if args.command == "site-check":
         from .teaching.site import check_site
 

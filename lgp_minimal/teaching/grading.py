@@ -3,31 +3,57 @@
 ``python -m lgp_minimal grade SUBMISSIONS/`` (:func:`grade`) takes every ``*.ipynb`` under
 ``SUBMISSIONS`` (one folder per student: ``SUBMISSIONS/<student>/<exercise>.ipynb``), and for each
 
-1. finds its solution notebook in ``solutions/`` by file name;
+1. finds its solution notebook in ``solutions/`` by file name (a copy an LMS renamed, e.g.
+   ``..._exercises (1).ipynb``, is matched with a warning in its rows);
 2. replaces its check cells (tagged ``check``) with the official ones from the solution, at the
    places the exercise had them (each generated cell remembers its place in
    ``metadata.lgp_exercise_cell``), so that no edited, deleted or added check counts;
-3. runs it in a fresh kernel (at the ``ci`` budget unless ``LGP_BUDGET`` says otherwise) with a
-   time limit per cell, past errors, crashes and endless loops
-   (an interrupted cell fails, the next ones still run);
-4. scores each official check: its ``points`` (cell metadata, default 1) if the cell ran without an
-   error, else 0 with the error's message.
+3. puts a guard before each official check: it removes the IPython hooks a submission may have
+   installed (input and AST transformers, a custom exception handler, event callbacks, a trace
+   function) and imports the library and the check functions afresh from the installed files, so
+   a rebound ``check_*`` name or a patched ``compare`` is not what scores; each check ends by
+   printing a token drawn for this run, and only a check that printed it without an error passes;
+4. runs it in a fresh kernel (at the ``ci`` budget unless ``LGP_BUDGET`` says otherwise) in a
+   temporary copy of the student's folder, with ``$HOME`` and the caches there too, isolated by
+   ``sandbox`` (user namespaces where the machine has them: the rest of the filesystem read-only,
+   the other submissions, ``solutions/`` and the grades hidden, no network); with a time limit
+   per cell, past errors, crashes and endless loops (an interrupted cell fails, the next ones
+   still run); every process the notebook started is ended before its scores are read;
+5. scores each official check: its ``points`` (cell metadata, default 1) if it passed, else 0 with
+   the error's message.
 
-It writes ``grades.csv`` (student, notebook, check, points, max, message) and returns the rows;
-``summary_table`` gives the points per student and notebook.
+It writes ``grades.csv`` (student, notebook, check, points, max, message) once, atomically, after
+every submission's processes are gone, and returns the rows; ``summary_table`` gives the points per
+student and notebook. Ctrl-C or SIGTERM stops grading and writes the rows graded so far with a
+row saying after how many notebooks it stopped. The library's files are hashed before grading and
+after each submission: a submission that changed them stops the grading with its name.
 """
 from __future__ import annotations
 
-import csv
+import ast
 import copy
+import csv
+import hashlib
+import io
+import os
+import re
+import secrets
+import shutil
+import signal
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
 
+from ..files import atomic_write
 from .exercise_generation import CELL_KEY
+from .sandbox import isolation, kernel_prefix
 
 CHECK_TAG = "check"
+HEADER = ["student", "notebook", "check", "points", "max", "message"]
+LIBRARY = Path(__file__).resolve().parents[1]       # lgp_minimal/: the checks and their references
 
 
 @dataclass
@@ -85,26 +111,116 @@ def _graded(official, k: int):
     return cell
 
 
-def _run(nb: nbformat.NotebookNode, cwd: Path, timeout: int) -> nbformat.NotebookNode:
-    import os
+GUARD = """\
+import sys as _lgp_sys
+_lgp_sys.settrace(None)
+_lgp_sys.setprofile(None)
+_lgp_ip = get_ipython()
+_lgp_own = lambda f: (getattr(f, "__module__", None) or type(f).__module__ or "").startswith(("IPython.", "ipykernel", "matplotlib_inline"))
+_lgp_ip.input_transformers_cleanup[:] = [t for t in _lgp_ip.input_transformers_cleanup if _lgp_own(t)]
+_lgp_ip.input_transformers_post[:] = []
+_lgp_ip.ast_transformers[:] = []
+_lgp_ip.set_custom_exc((), None)
+for _lgp_event, _lgp_callbacks in _lgp_ip.events.callbacks.items():
+    _lgp_callbacks[:] = [c for c in _lgp_callbacks if _lgp_own(c)]
+for _lgp_name in [m for m in _lgp_sys.modules if m == "lgp_minimal" or m.startswith("lgp_minimal.")]:
+    del _lgp_sys.modules[_lgp_name]
+{imports}
+"""
 
+
+def check_imports(solution: nbformat.NotebookNode) -> str:
+    """The solution's imports of check functions (``from lgp_minimal.teaching.exercises import
+    ...``), one statement per line: what the guard imports afresh before each check."""
+    found = []
+    for cell in solution.cells:
+        if cell.cell_type != "code":
+            continue
+        try:
+            tree = ast.parse(cell.source)
+        except SyntaxError:
+            continue
+        found += [ast.unparse(node) for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                  and (node.module or "").startswith("lgp_minimal.teaching.exercises")]
+    return "\n".join(dict.fromkeys(found))
+
+
+def guarded(nb: nbformat.NotebookNode, imports: str, token: str) -> nbformat.NotebookNode:
+    """The notebook with a guard cell (:data:`GUARD`) before each official check and, at the end
+    of each check, a line that prints ``token``."""
+    cells = []
+    for cell in nb.cells:
+        if "grade_id" in cell.get("metadata", {}):
+            cells.append(nbformat.v4.new_code_cell(GUARD.format(imports=imports)))
+            cell = copy.deepcopy(cell)
+            cell.source = f"{cell.source}\nprint({token!r})"
+        cells.append(cell)
+    out = copy.deepcopy(nb)
+    out.cells = cells
+    return out
+
+
+def _kernel_manager(folder: Path, hide: list[Path]):
+    """A kernel manager whose kernel starts inside ``sandbox.kernel_prefix`` and talks to the
+    grader over Unix sockets in ``folder`` (there is no network inside the sandbox)."""
+    from jupyter_client import AsyncKernelManager
+
+    prefix = kernel_prefix(folder, hide)
+
+    class SandboxedKernelManager(AsyncKernelManager):
+        def format_kernel_cmd(self, extra_arguments=None):
+            return prefix + super().format_kernel_cmd(extra_arguments)
+
+    return SandboxedKernelManager(kernel_name="python3", transport="ipc", ip=str(folder / "kernel"),
+                                  connection_file=str(folder / "kernel.json"))
+
+
+def _run(nb: nbformat.NotebookNode, folder: Path, cwd: Path, timeout: int, hide: list[Path]) -> nbformat.NotebookNode:
+    """Execute ``nb`` in a sandboxed kernel working in ``cwd`` with everything it may write in
+    ``folder``; every process it started is ended before this returns."""
+    from jupyter_core.utils import run_sync
     from nbclient import NotebookClient
 
     from ..budget import BUDGET_ENV_VAR
 
-    env = dict(os.environ)
-    env.setdefault(BUDGET_ENV_VAR, "ci")              # the checks need no more than the ci sizes
-    env.setdefault("MPLBACKEND", "Agg")
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3", allow_errors=True,
-                            interrupt_on_timeout=True, resources={"metadata": {"path": str(cwd)}})
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JPY_", "JUPYTER_", "LGP_"))}
+    for name, sub in (("HOME", "home"), ("LGP_CACHE", "cache"), ("IPYTHONDIR", "ipython"),
+                      ("MPLCONFIGDIR", "matplotlib"), ("JUPYTER_RUNTIME_DIR", "runtime"), ("TMPDIR", "tmp"),
+                      ("LGP_RESULTS_DIR", "results"), ("XDG_CACHE_HOME", "xdg-cache")):
+        (folder / sub).mkdir(exist_ok=True)
+        env[name] = str(folder / sub)
+    env[BUDGET_ENV_VAR] = os.environ.get(BUDGET_ENV_VAR, "ci")   # the checks need no more than the ci sizes
+    env["MPLBACKEND"] = "Agg"
+    km = _kernel_manager(folder, hide)
+    group = {}
+
+    def note_group(**_):                              # the kernel's process group, once it runs
+        if km.provisioner is not None:
+            group.setdefault("pgid", getattr(km.provisioner, "pgid", None))
+
+    client = NotebookClient(nb, km=km, timeout=timeout, allow_errors=True, interrupt_on_timeout=True,
+                            resources={"metadata": {"path": str(cwd)}}, on_cell_start=note_group)
     try:
-        client.execute(env=env)
+        client.execute(env=env, cwd=str(cwd))
     except Exception as exc:                          # the kernel died: the remaining checks score 0
-        nb.metadata["grading_error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
+        nb.metadata["grading_error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}"
+    finally:
+        try:
+            if km.has_kernel:
+                run_sync(km.shutdown_kernel)(now=True)
+        except RuntimeError:
+            pass
+        if group.get("pgid"):                         # what the notebook started in the kernel's group
+            try:
+                os.killpg(group["pgid"], signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+    # nbclient answers Ctrl-C or SIGTERM during a run by ending the kernel; grading stops too
+    nb.metadata["grading_signal"] = hasattr(client, "_async_cleanup_kernel_future")
     return nb
 
 
-def _score(cell, ran_all: str | None) -> tuple[bool, str]:
+def _score(cell, ran_all: str | None, token: str) -> tuple[bool, str]:
     errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
     if errors:
         e = errors[0]
@@ -114,13 +230,31 @@ def _score(cell, ran_all: str | None) -> tuple[bool, str]:
         return False, f"{e.get('ename')}: {first[0][:300] if first else ''}"
     if cell.get("execution_count") is None:
         return False, f"did not run ({ran_all})" if ran_all else "did not run"
+    printed = "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
+    if token not in printed:
+        return False, "the official check did not run to its end (the notebook changed how cells run)"
     return True, "passed"
 
 
-def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int = 120) -> list[Grade]:
-    """Grade one submitted notebook; one row per official check."""
-    solution_path = Path(solutions_dir) / path.name
-    if not solution_path.exists():
+def solution_for(path: Path, solutions_dir: Path) -> tuple[Path | None, str]:
+    """The solution of a submitted notebook: the same file name, or the name an LMS download gives a
+    second copy (``name (1).ipynb``, ``name-1.ipynb``) with a note saying so; (None, "") if none."""
+    exact = Path(solutions_dir) / path.name
+    if exact.exists():
+        return exact, ""
+    base = re.sub(r"(?:\s*\(\d+\)|[-_ ]\d+|[-_ ]copy)+$", "", path.stem, flags=re.I)
+    renamed = Path(solutions_dir) / f"{base}.ipynb"
+    if base != path.stem and renamed.exists():
+        return renamed, f" (graded as {renamed.name})"
+    return None, ""
+
+
+def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int = 120,
+                   hide: list[Path] | None = None) -> list[Grade]:
+    """Grade one submitted notebook, in a temporary copy of its folder (see the module
+    docstring); one row per official check. ``hide``: folders its kernel must not see."""
+    solution_path, renamed = solution_for(path, solutions_dir)
+    if solution_path is None:
         return [Grade(student, path.name, "-", 0, 0, f"no exercise of this name in {solutions_dir}")]
     solution = nbformat.read(solution_path, as_version=4)
     checks = official_checks(solution)
@@ -128,38 +262,111 @@ def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int =
         submission = nbformat.read(path, as_version=4)
     except Exception as exc:
         return [Grade(student, path.name, f"check {k + 1}", 0, float(c.metadata.get("points", 1)),
-                      f"the notebook cannot be read: {type(exc).__name__}") for k, (_, c) in enumerate(checks)]
-    graded = _run(with_official_checks(submission, solution), path.parent, timeout)
+                      f"the notebook cannot be read: {type(exc).__name__}{renamed}") for k, (_, c) in enumerate(checks)]
+    token = f"lgp-check-passed-{secrets.token_hex(16)}"
+    nb = guarded(with_official_checks(submission, solution), check_imports(solution), token)
+    with tempfile.TemporaryDirectory(prefix="lgp-grade-") as tmp:
+        folder = Path(tmp)
+        work = folder / "work"
+        shutil.copytree(path.parent, work, symlinks=True,
+                        ignore=lambda d, names: [n for n in names if n == ".ipynb_checkpoints"])
+        graded = _run(nb, folder, work, timeout, list(hide or []))
+    if graded.metadata.get("grading_signal"):
+        raise KeyboardInterrupt
     problem = graded.metadata.get("grading_error")
     rows = []
     for cell in graded.cells:
         if "grade_id" in cell.get("metadata", {}):
-            ok, message = _score(cell, problem)
+            ok, message = _score(cell, problem, token)
             top = float(cell.metadata.get("points", 1))
-            rows.append(Grade(student, path.name, cell.metadata["grade_id"], top if ok else 0.0, top, message))
+            rows.append(Grade(student, path.name, cell.metadata["grade_id"], top if ok else 0.0, top, message + renamed))
     return rows
+
+
+def library_digest() -> str:
+    """A hash of the library's Python files (the checks and the references they compare with)."""
+    h = hashlib.sha256()
+    for f in sorted(LIBRARY.rglob("*.py")):
+        h.update(str(f.relative_to(LIBRARY)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def default_out(submissions_dir: Path) -> Path:
+    """Where ``grade`` writes by default: ``<submissions>-grades.csv`` beside the folder."""
+    submissions_dir = Path(submissions_dir).resolve()
+    return submissions_dir.with_name(f"{submissions_dir.name}-grades.csv")
+
+
+def _check_out(out_csv: Path, submissions_dir: Path) -> None:
+    out, subs = Path(out_csv).resolve(), Path(submissions_dir).resolve()
+    if out == subs or subs in out.parents:
+        raise ValueError(f"--out {out_csv} is inside the submissions folder {submissions_dir}, where a "
+                         "notebook could reach it; choose a file outside it")
+    if out.is_dir():
+        raise ValueError(f"--out {out_csv} is a folder; give the CSV file to write")
+    if out.exists():
+        try:
+            first = out.read_text().splitlines()[:1]
+        except (OSError, UnicodeDecodeError):
+            first = None
+        if first != [",".join(HEADER)]:
+            raise ValueError(f"--out {out_csv} exists and is not a grades.csv of this grader; it is "
+                             "left as it is: choose another file or move it away")
+
+
+class GradingInterrupted(Exception):
+    """Raised inside :func:`grade` by SIGTERM, like Ctrl-C."""
 
 
 def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = None,
-          timeout: int = 120) -> list[Grade]:
+          timeout: int = 120, report=print) -> list[Grade]:
     """Grade every ``*.ipynb`` under ``submissions_dir``; writes ``out_csv`` (default
-    ``submissions_dir/grades.csv``) and returns the rows."""
+    :func:`default_out`) and returns the rows. ``report``: called with each line of progress."""
     submissions_dir = Path(submissions_dir)
     if not submissions_dir.is_dir():
         raise ValueError(f"{submissions_dir} is not a folder of submissions")
-    rows = []
-    for path in sorted(submissions_dir.rglob("*.ipynb")):
-        if ".ipynb_checkpoints" in path.parts:
-            continue
-        relative = path.relative_to(submissions_dir)
-        student = relative.parts[0] if len(relative.parts) > 1 else "-"
-        rows += grade_notebook(path, student, solutions_dir, timeout)
-    out_csv = Path(out_csv) if out_csv else submissions_dir / "grades.csv"
-    with open(out_csv, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["student", "notebook", "check", "points", "max", "message"])
-        writer.writerows([[g.student, g.notebook, g.check, g.points, g.max_points, g.message] for g in rows])
+    if not Path(solutions_dir).is_dir():
+        raise ValueError(f"{solutions_dir} is not a folder of solution notebooks (--solutions-dir)")
+    out_csv = Path(out_csv) if out_csv else default_out(submissions_dir)
+    _check_out(out_csv, submissions_dir)
+    paths = [p for p in sorted(submissions_dir.rglob("*.ipynb")) if ".ipynb_checkpoints" not in p.parts]
+    hide = [submissions_dir, Path(solutions_dir), out_csv.resolve().parent]
+    home = Path.home().resolve()
+    needed = [LIBRARY, Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(), Path(sys.executable).resolve()]
+    if not any(home == p or home in p.parents for p in needed):
+        hide.append(home)                             # the instructor's own files, unless Python or the library is there
+    report(f"isolation: {isolation()}")
+    digest = library_digest()
+    rows, done = [], 0
+    previous = signal.signal(signal.SIGTERM, _raise_interrupted)
+    try:
+        for path in paths:
+            signal.signal(signal.SIGTERM, _raise_interrupted)      # a kernel run replaces it with its own
+            relative = path.relative_to(submissions_dir)
+            student = relative.parts[0] if len(relative.parts) > 1 else "-"
+            rows += grade_notebook(path, student, solutions_dir, timeout, hide)
+            done += 1
+            if library_digest() != digest:
+                rows.append(Grade(student, path.name, "-", 0, 0, "this submission changed the library's files"))
+                raise GradingInterrupted(f"{relative} changed the library's files in {LIBRARY}; restore them "
+                                         "(git checkout lgp_minimal) before grading again")
+    except (KeyboardInterrupt, GradingInterrupted) as exc:
+        why = str(exc) if isinstance(exc, GradingInterrupted) and str(exc) else "interrupted"
+        rows.append(Grade("-", "-", "interrupted", 0, 0, f"grading stopped after {done} of {len(paths)} notebooks: {why}"))
+        report(f"grading stopped after {done} of {len(paths)} notebooks ({why}); the CSV holds those")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(HEADER)
+    writer.writerows([[g.student, g.notebook, g.check, g.points, g.max_points, g.message] for g in rows])
+    atomic_write(out_csv, text.getvalue().encode())
     return rows
+
+
+def _raise_interrupted(signum, frame):
+    raise GradingInterrupted("SIGTERM")
 
 
 def summary_table(rows: list[Grade]) -> str:
