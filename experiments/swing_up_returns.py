@@ -2,7 +2,10 @@
 
 Chapter 5.8 compares three agents that differ only in the model they plan with (CEM-MPC with mean
 propagation, float32): the simulator, Section 5.6's GP on physical states, and the latent agent
-(the joint model of Section 5.7 and the thesis's reward MLP) of every joint seed. Each runs
+(the joint model of Section 5.7 and the thesis's reward MLP) of every joint seed, and beyond the
+thesis the same agent with its GP refit on its evidence, and the refit agent after
+``on_policy_rounds`` swing-ups of its own added to its evidence and its reward model's data
+(``lgp_minimal.agents.on_policy_agent``). Each runs
 ``control_episodes`` swing-ups from the hanging start (episode e with seed e). Per agent the
 record holds the returns, the first step within 30 degrees of upright and the angle held over the
 last 20 steps of every episode, and the median seconds per action; per latent seed also the

@@ -10,21 +10,25 @@ model they plan with; this module builds them the same way everywhere:
   or trained) with the thesis's reward MLP fitted on the encodings of its training sequences
   (Section 5.8), with Section 5.3's read-out of the physical state from its latent state
   (``LatentAgent.readout``), and ``hold_angle``: where an episode holds the pendulum (degrees
-  from upright, the mean over its last 20 steps).
+  from upright, the mean over its last 20 steps);
+- ``on_policy_agent``: a latent agent after Chapter 6's on-policy rounds (its own episodes added
+  to the GP's evidence and the reward model's data).
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from .budget import Budget
-from .control import MeanPropagation, mpc_episode, train_reward_model
+from .control import MeanPropagation, mpc_episode, on_policy_mpc, train_reward_model
 from .data import Rollouts
 from .metrics import svr_regression_error
 from .planning import CEMConfig
-from .recipes import Recipe, cem_config, rollouts
+from .recipes import Recipe, cem_config, reward_recipe, rollouts
 from .trained_models import Obtained, get_model
 
 
@@ -66,6 +70,7 @@ class LatentAgent:
     z: np.ndarray                 # (N, latent) encodings of the training observations
     train: Rollouts               # the joint model's training sequences (z and the rewards are theirs)
     test: Rollouts                # its test sequences
+    reward_obtained: Obtained | None = None   # where the reward model came from (None: fitted here)
 
     @property
     def model(self):
@@ -99,14 +104,46 @@ class LatentAgent:
 
 
 def latent_agent(recipe: Recipe, device=None, reward_seed: int = 0) -> LatentAgent:
-    """The joint model of ``recipe`` (e.g. ``recipes.joint_recipe(env_id, budget, seed)``) and the
-    thesis's reward MLP fitted (seed ``reward_seed``) on the encodings of its training sequences."""
-    if recipe.kind != "joint":
-        raise ValueError(f"latent_agent needs a joint model's recipe (recipes.joint_recipe), got "
-                         f"{recipe.name!r} of kind {recipe.kind!r}")
+    """The joint model of ``recipe`` (``recipes.joint_recipe(env_id, budget, seed)``, or its GP
+    refit, ``recipes.refit_recipe``) and the thesis's reward MLP fitted with seed ``reward_seed``
+    on the encodings of its training sequences (``recipes.reward_recipe``: from the book's store
+    at its budget, else the cache, else fitted now)."""
+    if recipe.kind not in ("joint", "refit"):
+        raise ValueError(f"latent_agent needs a joint model's recipe (recipes.joint_recipe or "
+                         f"recipes.refit_recipe), got {recipe.name!r} of kind {recipe.kind!r}")
+    joint = recipe if recipe.kind == "joint" else recipe.init_from
     got = get_model(recipe, device=device, progress=False)
-    train, _, test = rollouts(recipe.config["data"], progress=False)
+    reward = get_model(reward_recipe(joint, reward_seed), device=device, progress=False)
+    train, _, test = rollouts(joint.config["data"], progress=False)
     z = got.model.encode_rollouts(train).numpy()
-    actions = train.actions.reshape(-1, train.actions.shape[-1])
-    reward, history = train_reward_model(z, actions, train.rewards.reshape(-1), seed=reward_seed)
-    return LatentAgent(got, reward, history, z, train, test)
+    return LatentAgent(got, reward.model, reward.history, z, train, test, reward)
+
+
+def on_policy_agent(agent: LatentAgent, env, budget: Budget, rounds: int | None = None,
+                    seed: int = 1000, reward_seed: int = 0) -> tuple[LatentAgent, list[dict]]:
+    """Chapter 6's on-policy rounds for a latent agent (beyond the thesis): ``rounds`` (default
+    ``budget.on_policy_rounds``) MPC episodes, round k with seed ``seed + k`` (apart from the
+    evaluation episodes' seeds 0, 1, ... of :func:`run_episodes`); after each, its transitions
+    join the GP's evidence (the networks stay fixed), the GP's hyperparameters are refit on all
+    of it (``budget.dynamics_iterations`` steps) and the reward MLP is fitted again on the
+    training encodings and every episode's beliefs, actions and rewards.
+
+    Returns the new agent (``agent`` is unchanged; its ``z`` and ``train`` stay the random data,
+    so ``readout`` measures the same networks) and the rounds' episodes."""
+    rounds = budget.on_policy_rounds if rounds is None else rounds
+    model = copy.deepcopy(agent.model)
+    fitted = {}
+
+    def refit_reward(episodes):
+        z = np.concatenate([agent.z] + [e["beliefs"] for e in episodes])
+        actions = np.concatenate([agent.actions] + [e["actions"] for e in episodes])
+        rewards = np.concatenate([agent.rewards] + [e["rewards"] for e in episodes])
+        fitted["reward"], fitted["history"] = train_reward_model(z, actions, rewards, seed=reward_seed)
+        return fitted["reward"]
+
+    episodes = on_policy_mpc(env, model, agent.reward, rounds, budget.control_steps, cem_config(budget),
+                             refit_iterations=budget.dynamics_iterations, refit_reward=refit_reward,
+                             seed=seed, progress=False, propagation=BOOK_PROPAGATION)
+    obtained = dataclasses.replace(agent.obtained, model=model)
+    return dataclasses.replace(agent, obtained=obtained, reward=fitted["reward"],
+                               reward_history=fitted["history"], reward_obtained=None), episodes

@@ -69,7 +69,7 @@ class Budget:
     mm_iterations: int           # I of the moment-matching planner
     control_episodes: int        # MPC episodes per model (Table 5.4: mean +- std)
     transfer_rollouts: int       # rollouts x 30 steps of new evidence in Section 5.9 (thesis: 30)
-    on_policy_rounds: int        # plan-act-add-evidence rounds on CartPole (Chapter 6)
+    on_policy_rounds: int        # plan-act-add-evidence rounds (Chapter 6): CartPole, the Pendulum latent agents
     # Repetitions
     seeds: tuple[int, ...]
 

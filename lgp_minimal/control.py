@@ -249,17 +249,21 @@ def observed_transitions(env, model, episode: dict):
 
 
 def on_policy_mpc(env, model, reward, rounds: int, steps: int, config: CEMConfig, *,
-                  refit_iterations: int = 0, seed: int = 0, progress: bool = True,
+                  refit_iterations: int = 0, refit_reward=None, seed: int = 0, progress: bool = True,
                   **mpc_kwargs) -> list[dict]:
     """Chapter 6's on-policy data collection: plan and act with MPC, add the executed transitions
     to the GP's evidence, optionally refit the hyperparameters on all evidence, repeat.
 
     ``model`` (a ``GPDynamics``, or a ``LatentGPDynamics`` whose networks stay fixed) is changed
-    in place. ``mpc_kwargs`` go to :func:`mpc_episode`. Returns its episodes in order; each has
-    ``evidence`` (the GP's evidence size while it was planned).
+    in place. ``refit_reward``: optional, called after each round with the episodes so far; it
+    returns the reward the next round plans with (e.g. a reward model refit on them). Round k
+    uses seed ``seed + k``. ``mpc_kwargs`` go to :func:`mpc_episode`. Returns its episodes in
+    order; each has ``evidence`` (the GP's evidence size while it was planned).
     """
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
+    if refit_reward is not None and not callable(refit_reward):
+        raise TypeError(f"refit_reward must be a function (episodes) -> reward, got {refit_reward!r}")
     episodes = []
     for k in tqdm(range(rounds), desc="on-policy rounds", disable=not progress, leave=False):
         episode = mpc_episode(env, model, reward, steps, config, seed=seed + k, progress=progress,
@@ -269,4 +273,6 @@ def on_policy_mpc(env, model, reward, rounds: int, steps: int, config: CEMConfig
         model.extend_data(*observed_transitions(env, model, episode))
         if refit_iterations:
             model.refit(refit_iterations)
+        if refit_reward is not None:
+            reward = refit_reward(episodes)
     return episodes

@@ -4,13 +4,15 @@ makes each one what it is.
 A recipe is one model of the book, e.g. the Pendulum AE of seed 1 in Table 5.1 at the ``cpu``
 budget: every setting that changes its weights or hyperparameters (how its data are collected,
 the network, the objective, the optimiser, epochs and seeds, and the recipe it starts from) as a
-JSON configuration, named by its key (``store.artefact_key``). Five kinds:
+JSON configuration, named by its key (``store.artefact_key``). Six kinds:
 
 - "autoencoder": a row of Table 5.1 / 5.2 (``autoencoders.train_autoencoder``, Section 5.5);
 - "joint": a joint latent GP model of Section 5.7.2 (``latent_training.train_joint``);
 - "physical_gp": a GP dynamics model on physical states (``GPDynamics.fit``, Section 5.6);
 - "separate": the two-stage model of Section 5.7.1 (``latent_training.train_separate``);
-- "refit": a joint model's GP hyperparameters refit on its evidence (``GPDynamics.refit``).
+- "refit": a joint model's GP hyperparameters refit on its evidence (``GPDynamics.refit``);
+- "reward": Section 5.8's reward MLP on the encodings of a joint model's training sequences
+  (``control.train_reward_model``), the latent agent's reward.
 
 :func:`book_recipes` lists every model the chapters request at a budget; ``trained_models``
 returns the model of a recipe (from the store that ships with the book, the reader's cache, or
@@ -92,7 +94,7 @@ def joint_data(env_id: str, budget: Budget, seed: int = 0,
 
 
 # ----- recipes -----------------------------------------------------------------------------------
-KINDS = ("autoencoder", "joint", "physical_gp", "separate", "refit")
+KINDS = ("autoencoder", "joint", "physical_gp", "separate", "refit", "reward")
 NETWORK_KINDS = ("autoencoder", "joint")      # trained for minutes in epochs, with checkpoints
 
 
@@ -240,11 +242,30 @@ def refit_recipe(env_id: str, budget: Budget, seed: int) -> Recipe:
     return Recipe(f"{joint.name}, GP refit", "refit", config, joint)
 
 
+REWARD_FIT = {"hidden": 100, "max_epochs": 500, "batch_size": 256, "lr": 1e-3, "val_fraction": 0.2,
+              "patience": 5, "standardize": False}     # Section 5.8's reward model (train_reward_model)
+
+
+def reward_recipe(joint: Recipe, seed: int = 0) -> Recipe:
+    """The thesis's reward MLP (Section 5.8) of the latent agent planning with ``joint`` (a joint
+    recipe; its GP refit shares its encoder, so also its reward model): fitted with seed ``seed``
+    on the encodings of the joint model's training sequences, their actions and their rewards.
+    Stored with the book, so that every machine plans with the same reward model."""
+    if joint.kind != "joint":
+        raise ValueError(f"reward_recipe needs a joint model's recipe (recipes.joint_recipe), got "
+                         f"{joint.name!r} of kind {joint.kind!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    name = f"{joint.name}, reward model" + (f" (seed {seed})" if seed else "")
+    return Recipe(name, "reward", {"seed": seed, **REWARD_FIT}, joint)
+
+
 def book_recipes(budget: Budget) -> list[Recipe]:
     """Every trained model the chapters request at ``budget``: the 2 x 6 x seeds autoencoders of
     chapter 5.5 (Tables 5.1, 5.2); the joint models of chapter 5.7 (the thesis's objective for the
     first seed, the book's for every seed on Pendulum, the first seed on CartPole), which chapters
-    5.8 and 5.9 reuse, with their GP refit (Pendulum); the separate models of 5.7; and the GPs on
+    5.8 and 5.9 reuse, with their GP refit (Pendulum) and the latent agents' reward models (every
+    Pendulum seed, the first on CartPole); the separate models of 5.7; and the GPs on
     physical states of 4.7, 5.7, 5.8 and 5.9."""
     out = [autoencoder_recipe(env, v, budget, s) for env in ENVS for v in VARIANTS for s in budget.ae_seeds]
     first = budget.joint_seeds[0]
@@ -252,6 +273,8 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     out += [joint_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]
     out.append(joint_recipe(CARTPOLE, budget, first))
     out += [refit_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]
+    out += [reward_recipe(joint_recipe(PENDULUM, budget, s)) for s in budget.joint_seeds]
+    out.append(reward_recipe(joint_recipe(CARTPOLE, budget, first)))
     out += [separate_recipe(PENDULUM, budget), separate_recipe(CARTPOLE, budget),
             separate_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
     out += [physical_gp_recipe(PENDULUM, budget),

@@ -31,7 +31,10 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     """Write the rows of one chapter (or experiment); each row needs ``quantity`` and ``value``.
 
     ``thesis`` (the thesis's value, or None) and ``note`` are optional; ``provenance`` (e.g. the
-    command, code version and machine of an experiment) is stored as given. A row's optional
+    command, code version and machine of an experiment) is stored as given. What :func:`verdict`
+    reads is optional too: ``better`` ("lower" or "higher": which side of the thesis's value is
+    better), ``tolerance``, ``criterion`` (the chapter's own rule, ``{"text": ..., "met": bool}``)
+    and ``method_change`` (what the result needs beyond the thesis's method). A row's optional
     ``data`` (a dict of numbers, strings and lists of them) is kept as it is, for a chapter that draws a record
     (e.g. a curve over epochs) rather than printing its table.
     """
@@ -39,9 +42,18 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     for row in rows:
         if "quantity" not in row or "value" not in row:
             raise ValueError(f"each row needs 'quantity' and 'value', got {row}")
+        if row.get("better") not in (None, "lower", "higher"):
+            raise ValueError(f"a row's 'better' is 'lower', 'higher' or None, got {row['better']!r} "
+                             f"({row['quantity']})")
+        rule = row.get("criterion")
+        if rule is not None and not (isinstance(rule, dict) and isinstance(rule.get("text"), str)
+                                     and isinstance(rule.get("met"), bool)):
+            raise ValueError(f"a row's 'criterion' is {{'text': str, 'met': bool}}, got {rule!r} ({row['quantity']})")
         clean.append({"quantity": str(row["quantity"]), "value": _plain(row["value"]),
                       "thesis": _plain(row.get("thesis")), "note": str(row.get("note", "")),
                       **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {}),
+                      **{k: row[k] for k in ("better", "criterion") if row.get(k) is not None},
+                      **({"method_change": str(row["method_change"])} if row.get("method_change") else {}),
                       **({"data": {str(k): _plain(v) for k, v in row["data"].items()}} if row.get("data") else {})})
     folder = Path(results_dir) if results_dir is not None else default_results_dir()
     path = folder / f"{chapter}.json"
@@ -68,23 +80,41 @@ DEFAULT_TOLERANCE = 0.10       # relative to the thesis's value
 
 
 def verdict(row: dict, budget: str) -> str:
-    """Whether a recorded row reproduces the thesis's value: "reproduced (within 10 %)", "not
-    reproduced (+23 %)", "no thesis value", or, at the ``ci`` budget (a smoke test), "ci: not
-    compared". A row may carry its own relative ``tolerance``; text values must match exactly."""
+    """Whether a recorded row reproduces the thesis's value.
+
+    - "no thesis value"; at the ``ci`` budget (a smoke test) "ci: not compared";
+    - a row with the chapter's own ``criterion`` ({"text", "met"}, e.g. "within 5 % of the
+      physical GP") is judged by it: "reproduced (<text>)" or "not reproduced (<text>)";
+    - text values must match: "reproduced" or "not reproduced";
+    - numbers: "reproduced (within 10 %)" (the row's relative ``tolerance``, default 10 %); past
+      it on the ``better`` side ("lower" or "higher") "reproduced (better: -13 %)"; else "not
+      reproduced (+23 %)".
+
+    A row with a ``method_change`` adds "; with <change>", so that a result which needs a change
+    to the thesis's method says so."""
     value, thesis = row.get("value"), row.get("thesis")
     if thesis is None:
         return "no thesis value"
     if budget == "ci":
         return "ci: not compared"
+    changed = f"; with {row['method_change']}" if row.get("method_change") else ""
+    rule = row.get("criterion")
+    if rule is not None:
+        return f"{'reproduced' if rule['met'] else 'not reproduced'} ({rule['text']}){changed}"
     if isinstance(value, str) or isinstance(thesis, str):
-        return "reproduced" if str(value) == str(thesis) else "not reproduced"
+        return ("reproduced" if str(value) == str(thesis) else "not reproduced") + changed
     if value is None or thesis == 0:
         return "not compared"
     tolerance = float(row.get("tolerance") or DEFAULT_TOLERANCE)
     off = (value - thesis) / abs(thesis)
+    better = row.get("better")
     if abs(off) <= tolerance:
-        return f"reproduced (within {tolerance:.0%})"
-    return f"not reproduced ({off:+.0%})"
+        out = f"reproduced (within {tolerance:.0%})"
+    elif (better == "lower" and off < 0) or (better == "higher" and off > 0):
+        out = f"reproduced (better: {off:+.0%})"
+    else:
+        out = f"not reproduced ({off:+.0%})"
+    return out + changed
 
 
 class DamagedRecordError(ValueError):

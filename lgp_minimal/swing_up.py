@@ -1,8 +1,9 @@
 """Table 5.4's study (Section 5.8): every agent's swing-ups, summarised, and a diagnosis per seed.
 
 ``swing_up_study(budget)`` runs ``control_episodes`` MPC episodes (``agents.run_episodes``) with
-the simulator, Section 5.6's GP on physical states and the latent agent of every joint seed, and
-returns one record row per agent (``results.save_result``'s format): its mean return beside the
+the simulator, Section 5.6's GP on physical states and the latent agent of every joint seed, the
+thesis's and two beyond it (:data:`METHODS`: the GP refit on its evidence, and the refit agent
+after on-policy rounds), and returns one record row per agent (``results.save_result``'s format): its mean return beside the
 thesis's Table 5.4, and in ``data`` the return, the first step within 30 degrees of upright and
 the angle it holds (``agents.hold_angle``) of every episode, the median seconds per action and
 the machine that ran them.
@@ -25,13 +26,13 @@ import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
 
-from .agents import LatentAgent, hold_angle, latent_agent, returns_summary, run_episodes
+from .agents import LatentAgent, hold_angle, latent_agent, on_policy_agent, returns_summary, run_episodes
 from .budget import Budget
 from .data import stack_frames
 from .envs import angle_normalize
 from .files import atomic_write
 from .latent_training import latent_multistep_errors
-from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe
+from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe, refit_recipe
 from .store import artefact_key
 from .trained_models import get_model, machine
 from .true_dynamics import TrueDynamics, observed_reward
@@ -91,46 +92,72 @@ def _row(agent: str, role: str, seed, data: dict, thesis) -> dict:
             "thesis": thesis, "note": note, "data": {"agent": agent, "role": role, "seed": seed, **data}}
 
 
-def _study_row(agent: str, role: str, recipe, env, budget: Budget, device, reward_seed: int) -> dict:
+def _study_row(agent: str, role: str, recipe, method: str, env, budget: Budget, device,
+               reward_seed: int) -> dict:
     """The row of one agent of :func:`study_agents`: its episodes run and summarised (a latent
     agent's with its diagnosis), with the machine that ran them (float32 planning may round
     differently on another)."""
-    latent = None
+    latent, extra = None, {}
     if recipe is None:
         model, reward = TrueDynamics(env), observed_reward(env)
     elif recipe.kind == "physical_gp":
         model, reward = get_model(recipe, device=device, progress=False).model, observed_reward(env)
     else:
         latent = latent_agent(recipe, device=device, reward_seed=reward_seed)
+        if method == ON_POLICY:
+            latent, rounds = on_policy_agent(latent, env, budget, reward_seed=reward_seed)
+            extra = {"round_returns": [float(r["return"]) for r in rounds],
+                     "round_first_up": [first_up(r) for r in rounds],
+                     "evidence": int(latent.model.require_gp().train_x.shape[0])}
         model, reward = latent.model, latent.reward
-    data = {**summarise(run_episodes(env, model, reward, budget)), "machine": machine()}
+    data = {**summarise(run_episodes(env, model, reward, budget)), "machine": machine(), **extra}
     if latent is None:
         thesis, seed = (None if recipe is None else THESIS_RETURNS["physical"]), None
     else:
         data.update(diagnose(latent, env))
-        thesis, seed = THESIS_RETURNS["latent"], recipe.config["seed"]
-    return _row(agent, role, seed, data, thesis)
+        thesis = THESIS_RETURNS["latent"] if method == THESIS else None
+        seed = recipe.config["seed"] if recipe.kind == "joint" else recipe.init_from.config["seed"]
+    return _row(agent, role, seed, {"method": method, **data}, thesis)
 
 
-def study_agents(budget: Budget) -> list[tuple[str, str, object]]:
-    """(agent, role, recipe or None) of Table 5.4's rows: the simulator, the physical GP, and the
-    latent agent of every joint seed."""
-    return ([("CEM on the true dynamics", "reference: the simulator", None),
-             ("GP dynamics on physical states", "reference: the true state", physical_gp_recipe(PENDULUM, budget))]
-            + [(f"GP dynamics on visual observations, seed {s}", "the thesis's method", joint_recipe(PENDULUM, budget, s))
-               for s in budget.joint_seeds])
+THESIS, REFIT, ON_POLICY = "the thesis's method", "GP refit", "GP refit and on-policy rounds"
+METHODS = (THESIS, REFIT, ON_POLICY)   # the latent agents of the study, per joint seed
 
 
-def row_key(agent: str, recipe, budget: Budget, reward_seed: int = 0) -> str:
+def study_agents(budget: Budget) -> list[tuple[str, str, object, str]]:
+    """(agent, role, recipe or None, method) of the study's rows: the simulator, the physical GP,
+    and per joint seed the latent agent of each of :data:`METHODS`: the thesis's (Table 5.4), the
+    same with its GP's hyperparameters refit on its evidence (``recipes.refit_recipe``), and the
+    refit agent after ``budget.on_policy_rounds`` on-policy rounds (``agents.on_policy_agent``).
+    The references' method is ``None``."""
+    refs = [("CEM on the true dynamics", "reference: the simulator", None, None),
+            ("GP dynamics on physical states", "reference: the true state", physical_gp_recipe(PENDULUM, budget), None)]
+    latent = []
+    for s in budget.joint_seeds:
+        name = f"GP dynamics on visual observations, seed {s}"
+        latent += [(name, "the thesis's method", joint_recipe(PENDULUM, budget, s), THESIS),
+                   (f"{name}, GP refit", "beyond the thesis: the GP refit on its evidence",
+                    refit_recipe(PENDULUM, budget, s), REFIT),
+                   (f"{name}, GP refit, {budget.on_policy_rounds} on-policy round"
+                    + ("s" if budget.on_policy_rounds != 1 else ""),
+                    "beyond the thesis: the refit agent's own episodes added to its evidence and reward data",
+                    refit_recipe(PENDULUM, budget, s), ON_POLICY)]
+    return refs + latent
+
+
+def row_key(agent: str, recipe, budget: Budget, reward_seed: int = 0, method: str | None = None) -> str:
     """The cache key of an agent's row: its name and recipe, the CEM sizes, the episodes' number
-    and length, and the reward model's seed."""
-    return artefact_key({"agent": agent, "recipe": None if recipe is None else recipe.key,
-                         "cem": dataclasses.asdict(cem_config(budget)), "steps": budget.control_steps,
-                         "episodes": budget.control_episodes, "reward_seed": reward_seed})
+    and length, the reward model's seed, and for the on-policy agent its rounds and refit steps."""
+    spec = {"agent": agent, "recipe": None if recipe is None else recipe.key,
+            "cem": dataclasses.asdict(cem_config(budget)), "steps": budget.control_steps,
+            "episodes": budget.control_episodes, "reward_seed": reward_seed}
+    if method == ON_POLICY:
+        spec["on_policy"] = {"rounds": budget.on_policy_rounds, "refit": budget.dynamics_iterations}
+    return artefact_key(spec)
 
 
 def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None, reward_seed: int = 0,
-                   report=None) -> list[dict]:
+                   report=None, methods=METHODS, only=None) -> list[dict]:
     """One row per agent of :func:`study_agents` (see the module's docstring).
 
     cache: a folder where each agent's row is kept as it is finished (a rerun, e.g. after an
@@ -138,15 +165,25 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
         the agent's recipe, the CEM sizes, the episodes' number and length and ``reward_seed``;
         delete the folder after changing the code to compute them all again.
     report: called with each finished row (e.g. ``print``).
+    methods: the latent agents' methods to run (default all of :data:`METHODS`).
+    only: if given, the names of the agents to run (e.g. one process per core, each filling the
+        cache with its share); the others are left out of the rows.
     """
+    unknown = set(methods) - set(METHODS)
+    if unknown:
+        raise ValueError(f"unknown methods {sorted(unknown)}; the study's are {METHODS}")
     env = gymnasium.make(PENDULUM)
     rows = []
-    for agent, role, recipe in study_agents(budget):
-        path = None if cache is None else Path(cache) / f"{row_key(agent, recipe, budget, reward_seed)}.json"
+    for agent, role, recipe, method in study_agents(budget):
+        if (method is not None and method not in methods) or (only is not None and agent not in only):
+            continue
+        key = row_key(agent, recipe, budget, reward_seed, method)
+        path = None if cache is None else Path(cache) / f"{key}.json"
         if path is not None and path.is_file():
             row = json.loads(path.read_text())
+            row["data"].setdefault("method", method)
         else:
-            row = _study_row(agent, role, recipe, env, budget, device, reward_seed)
+            row = _study_row(agent, role, recipe, method, env, budget, device, reward_seed)
             if path is not None:
                 atomic_write(path, json.dumps(row).encode())
         rows.append(row)

@@ -28,6 +28,7 @@ import torch
 
 from . import store
 from .autoencoders import Autoencoder, train_autoencoder
+from .control import train_reward_model
 from .budget import Budget
 from .checkpoint import read_checkpoint
 from .data import CACHE_ENV_VAR, cache_dir
@@ -35,8 +36,10 @@ from .dynamics import GPDynamics, transitions
 from .latent_model import LatentGPDynamics
 from .files import ensure_writable, exclusive
 from .latent_training import new_latent_model, train_joint, train_separate
-from .recipes import (GP_FIT, NETWORK_KINDS, STORED_BUDGET, Recipe, RepresentationData, book_recipes,
-                      rollouts, training_config)
+from .nets import RewardMLP
+from .recipes import (GP_FIT, NETWORK_KINDS, REWARD_FIT, STORED_BUDGET, Recipe, RepresentationData,
+                      book_recipes, rollouts, training_config)
+from .representation import LATENT_DIMS
 
 RETRAIN_ENV_VAR = "LGP_RETRAIN"
 
@@ -172,6 +175,12 @@ def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool =
         else:
             model = copy.deepcopy(base)
             history = model.gp_dynamics.refit(c["iterations"], lr=c["lr"], progress=progress)
+    elif recipe.kind == "reward":
+        train_r = rollouts(recipe.init_from.config["data"], progress)[0]
+        fit = {k: c[k] for k in REWARD_FIT}
+        model, history = train_reward_model(base.encode_rollouts(train_r).numpy(),
+                                            train_r.actions.reshape(-1, train_r.actions.shape[-1]),
+                                            train_r.rewards.reshape(-1), seed=c["seed"], **fit)
     else:
         raise ValueError(f"unknown recipe kind {recipe.kind!r}")
     return model, history, time.perf_counter() - t0
@@ -224,6 +233,10 @@ def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = Tr
     elif recipe.kind == "physical_gp":
         model = _gp_from_state(c, state)
         model.load_state_dict(state)
+    elif recipe.kind == "reward":
+        S = LATENT_DIMS[recipe.init_from.config["env_id"]]               # latent size; the rest is the action
+        model = RewardMLP(S, state["net.0.weight"].shape[1] - S, c["hidden"])
+        model.load_state_dict(state)
     else:
         base = _base(recipe, device, progress, use_store=use_store)
         gp = _gp_from_state(c, state)
@@ -249,6 +262,9 @@ def validation_figures(recipe: Recipe, history: dict) -> dict:
     if recipe.kind == "joint":
         best = int(history["best_epoch"])
         return {"best_epoch": best, "val_one_step_frame_error": float(history["val_one_step"][best - 1])}
+    if recipe.kind == "reward":
+        best = int(history["best_epoch"])
+        return {"best_epoch": best, "val_mse": float(history["val_loss"][best - 1])}
     out = {"final_mll_sum_over_gps": float(history["mll"][-1].sum()), "final_loss": float(history["loss"][-1])}
     if "val_rmse" in history:
         out["final_val_rmse"] = float(history["val_rmse"][-1])

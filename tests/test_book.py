@@ -57,6 +57,21 @@ def test_book_builds_the_gp_chapter(gp_build):
               and ("FloatProgress" in o["data"].get("text/plain", "") or "%|" in o["data"].get("text/plain", ""))]
     assert not frozen
     assert not [o for o in outputs if o.output_type == "stream" and "\r" in o.text]
+    from lgp_minimal.teaching.book import output_traces
+    assert output_traces(executed) == []
+
+
+def test_output_traces_names_paths_warnings_and_kernel_messages():
+    from lgp_minimal.teaching.book import output_traces
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x")])
+    nb.cells[0].outputs = [nbformat.v4.new_output("stream", name="stdout", text="saved PosixPath('build/results/x.json')\n"),
+                           nbformat.v4.new_output("stream", name="stderr", text="/x/y.py:3: UserWarning: careful\n"),
+                           nbformat.v4.new_output("execute_result", data={"text/plain": "'/tmp/build/results/x.json'"})]
+    found = output_traces(nb)
+    assert [f.split(" (")[0] for f in found] == ["cell 0: a printed path object", "cell 0: a warning",
+                                                  "cell 0: a path of the machine that built it"]
+    nb.cells[0].outputs = [nbformat.v4.new_output("stream", name="stdout", text="RMSE 0.1 / 0.2 (a ratio)\n")]
+    assert output_traces(nb) == []
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium (.ci/run installs it)")
@@ -69,6 +84,18 @@ def test_the_built_pages_read_offline(gp_build):
     assert (tmp_path / "screenshots" / "03_3_gaussian_processes.png").stat().st_size > 10_000
 
 
+def test_site_check_names_raw_tables_and_tracebacks(tmp_path):
+    from lgp_minimal.teaching.site import _chromium, check_site
+    if _chromium() is None:
+        pytest.skip("no Chromium on this machine (.ci/run installs it)")
+    page = ('<html><body><div class="bd-sidebar-primary"></div><main><p>| a | b |\n|---|---|\n| 1 | 2 |</p>'
+            '<pre>Traceback (most recent call last):\n  File "x.py"</pre></main>'
+            '<div class="prev-next-area"></div></body></html>')
+    (tmp_path / "page.html").write_text(page)
+    problems = check_site(tmp_path, tmp_path / "shots")
+    assert problems == ["page.html: a Markdown table shown as raw pipe text", "page.html: an output holds a traceback"]
+
+
 def test_verdicts_beside_the_thesis():
     from lgp_minimal.results import verdict
     assert verdict({"value": 22.9, "thesis": 22.43}, "cpu") == "reproduced (within 10%)"
@@ -77,6 +104,16 @@ def test_verdicts_beside_the_thesis():
     assert verdict({"value": "holds", "thesis": "holds"}, "cpu") == "reproduced"
     assert verdict({"value": 3.0, "thesis": None}, "cpu") == "no thesis value"
     assert verdict({"value": 1431.0, "thesis": 22.43}, "ci") == "ci: not compared"
+    # a direction: better than the thesis is reproduced, worse is not
+    assert verdict({"value": 0.0061, "thesis": 0.007, "better": "lower"}, "cpu") == "reproduced (better: -13%)"
+    assert verdict({"value": 0.0061, "thesis": 0.007, "better": "higher"}, "cpu") == "not reproduced (-13%)"
+    assert verdict({"value": -300.0, "thesis": -335.68, "better": "higher"}, "cpu") == "reproduced (better: +11%)"
+    assert verdict({"value": -400.0, "thesis": -335.68, "better": "higher"}, "cpu") == "not reproduced (-19%)"
+    # the chapter's stricter rule decides, and a change to the method is named
+    rule = {"text": "1 of 3 seeds within 5 % of the physical GP", "met": False}
+    assert verdict({"value": -355.6, "thesis": -348.91, "criterion": rule}, "cpu") == f"not reproduced ({rule['text']})"
+    assert verdict({"value": "holds", "thesis": "holds", "method_change": "the prediction term"}, "cpu") == \
+        "reproduced; with the prediction term"
 
 
 def test_progress_text_keeps_each_bars_last_state():

@@ -165,3 +165,13 @@ def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp)
     obs = env.unwrapped.observe(last["states"])
     np.testing.assert_allclose(model.gp.train_x[-5:, :3].numpy(), obs[:-1], rtol=1e-6)
     np.testing.assert_allclose(model.gp.train_y[-5:].numpy(), obs[1:], rtol=1e-6)
+    # refit_reward: called after every round with the episodes so far; the next round plans with its reward
+    seen, planned = [], []
+    def refit_reward(episodes):
+        seen.append(len(episodes))
+        return lambda s, a: planned.append(len(seen)) or reward(s, a)
+    on_policy_mpc(env, copy.deepcopy(pendulum_gp), reward, rounds=2, steps=2, config=CEMConfig(4, 2, 20, 5),
+                  refit_reward=refit_reward, progress=False)
+    assert seen == [1, 2] and planned and set(planned) == {1}
+    with pytest.raises(TypeError, match="refit_reward"):
+        on_policy_mpc(env, model, reward, rounds=1, steps=2, config=CEMConfig(4, 2, 20, 5), refit_reward=3)

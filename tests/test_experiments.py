@@ -93,17 +93,27 @@ def test_the_swing_up_study_returns_cached_rows_without_running_episodes(tmp_pat
     from lgp_minimal import swing_up
     budget = get_budget("ci")
     agents = swing_up.study_agents(budget)
-    assert [a for a, _, _ in agents][:2] == ["CEM on the true dynamics", "GP dynamics on physical states"]
-    assert len(agents) == 2 + len(budget.joint_seeds)
-    for i, (agent, _, recipe) in enumerate(agents):
+    assert [a for a, *_ in agents][:2] == ["CEM on the true dynamics", "GP dynamics on physical states"]
+    assert len(agents) == 2 + len(swing_up.METHODS) * len(budget.joint_seeds)
+    assert len({a for a, *_ in agents}) == len(agents)                        # one name per agent
+    for i, (agent, _, recipe, method) in enumerate(agents):
         row = {"quantity": agent, "value": float(i), "data": {"agent": agent}}
-        (tmp_path / f"{swing_up.row_key(agent, recipe, budget)}.json").write_text(json.dumps(row))
+        (tmp_path / f"{swing_up.row_key(agent, recipe, budget, method=method)}.json").write_text(json.dumps(row))
 
     def no_episodes(*args, **kwargs):
         raise AssertionError("a cached row was computed again")
     monkeypatch.setattr(swing_up, "run_episodes", no_episodes)
     rows = swing_up.swing_up_study(budget, cache=tmp_path)
     assert [r["value"] for r in rows] == [float(i) for i in range(len(agents))]
+    assert [r["data"]["method"] for r in rows] == [m for *_, m in agents]
+    thesis_only = swing_up.swing_up_study(budget, cache=tmp_path, methods=(swing_up.THESIS,))
+    assert [r["data"]["agent"] for r in thesis_only] == [a for a, *_, m in agents if m in (None, swing_up.THESIS)]
+    assert [r["value"] for r in swing_up.swing_up_study(budget, cache=tmp_path, only=[agents[1][0]])] == [1.0]
+    with pytest.raises(ValueError, match="unknown methods"):
+        swing_up.swing_up_study(budget, cache=tmp_path, methods=("bigger networks",))
+    on_policy = [(a, r) for a, _, r, m in agents if m == swing_up.ON_POLICY][0]
+    assert swing_up.row_key(*on_policy, budget, method=swing_up.ON_POLICY) != swing_up.row_key(
+        *on_policy, budget.replace(on_policy_rounds=budget.on_policy_rounds + 1), method=swing_up.ON_POLICY)
     other = budget.replace(control_episodes=budget.control_episodes + 1)     # another study: other keys
     assert swing_up.row_key(agents[0][0], None, other) != swing_up.row_key(agents[0][0], None, budget)
 
@@ -113,3 +123,40 @@ def test_a_record_row_keeps_lists_of_numbers_in_its_data(tmp_path):
                 budget="ci", seed=0, wall_time_s=1.0, results_dir=tmp_path)
     data = load_record("lists", tmp_path)["rows"][0]["data"]
     assert data == {"returns": [1.0, 2.5], "first_up": [3.0, None]}
+
+
+def test_an_on_policy_agent_adds_its_episodes_to_the_evidence_and_the_reward_data(monkeypatch):
+    from lgp_minimal import agents
+    from lgp_minimal.recipes import physical_gp_recipe, refit_recipe
+    budget = get_budget("ci").replace(control_steps=4, on_policy_rounds=2)
+    env = gymnasium.make("lgp/Pendulum-v0")
+    agent = agents.latent_agent(refit_recipe("lgp/Pendulum-v0", budget, budget.joint_seeds[0]))
+    n0, N = agent.model.require_gp().train_x.shape[0], len(agent.z)
+    sizes = []
+    fit = agents.train_reward_model
+    monkeypatch.setattr(agents, "train_reward_model", lambda s, a, r, **kw: sizes.append(len(s)) or fit(s, a, r, **kw))
+    updated, episodes = agents.on_policy_agent(agent, env, budget, seed=7)
+    assert [e["evidence"] for e in episodes] == [n0, n0 + 4]
+    assert updated.model.require_gp().train_x.shape[0] == n0 + 8
+    assert agent.model.require_gp().train_x.shape[0] == n0              # the given agent is unchanged
+    assert sizes == [N + 4, N + 8] and updated.reward is not agent.reward   # refit after every round
+    env.unwrapped.reset(seed=8, options={"start": "hanging"})
+    np.testing.assert_array_equal(episodes[1]["states"][0], env.unwrapped.state)   # round k has seed 7 + k
+    # the last evidence rows are the last episode's encoded transitions
+    z = updated.model.belief(None, episodes[-1]["frames"])
+    np.testing.assert_allclose(updated.model.require_gp().train_y[-4:].numpy(), z[1:].numpy(), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="joint model's recipe"):
+        agents.latent_agent(physical_gp_recipe("lgp/Pendulum-v0", budget))
+
+
+def test_a_record_keeps_what_its_verdict_reads_and_refuses_what_it_cannot_read(tmp_path):
+    from lgp_minimal.results import verdict
+    rows = [{"quantity": "q", "value": 1.0, "thesis": 2.0, "better": "lower",
+             "criterion": {"text": "the rule", "met": True}, "method_change": "a change"}]
+    save_result("rules", rows, budget="cpu", seed=0, wall_time_s=1.0, results_dir=tmp_path)
+    row = load_record("rules", tmp_path)["rows"][0]
+    assert row["better"] == "lower" and row["criterion"] == {"text": "the rule", "met": True}
+    assert verdict(row, "cpu") == "reproduced (the rule); with a change"
+    for bad, match in (({"better": "smaller"}, "'better'"), ({"criterion": {"text": "t", "met": "yes"}}, "'criterion'")):
+        with pytest.raises(ValueError, match=match):
+            save_result("rules", [{**rows[0], **bad}], budget="cpu", seed=0, wall_time_s=1.0, results_dir=tmp_path)

@@ -63,6 +63,14 @@ def test_a_recipe_key_follows_what_sets_the_weights_and_nothing_else():
     # the warm start is part of the key: another autoencoder recipe, another joint model
     assert joint_recipe("lgp/Pendulum-v0", budget.replace(ae_epochs=21), 1).key != joint.key
     assert joint.init_from == autoencoder_recipe("lgp/Pendulum-v0", "AE", budget, budget.ae_seeds[0])
+    # a reward model follows its joint model and its own seed
+    reward = recipes.reward_recipe(joint)
+    assert recipes.reward_recipe(joint_recipe("lgp/Pendulum-v0", budget, 2)).key != reward.key
+    assert recipes.reward_recipe(joint, seed=1).key != reward.key and "(seed 1)" in recipes.reward_recipe(joint, 1).name
+    with pytest.raises(ValueError, match="joint model's recipe"):
+        recipes.reward_recipe(recipes.refit_recipe("lgp/Pendulum-v0", budget, 1))
+    with pytest.raises(ValueError, match="seed must be"):
+        recipes.reward_recipe(joint, seed=-1)
 
 
 def test_a_tiny_model_is_stored_reloaded_verified_and_reproduced_bit_for_bit(tmp_store, tmp_path, monkeypatch):
@@ -70,7 +78,8 @@ def test_a_tiny_model_is_stored_reloaded_verified_and_reproduced_bit_for_bit(tmp
     for recipe in (autoencoder_recipe("lgp/Pendulum-v0", "AE", budget, budget.ae_seeds[0]),
                    joint_recipe("lgp/Pendulum-v0", budget, 0), recipes.refit_recipe("lgp/Pendulum-v0", budget, 0),
                    recipes.separate_recipe("lgp/Pendulum-v0", budget),
-                   recipes.physical_gp_recipe("lgp/CartPole-v0", budget, action_repeat=3)):
+                   recipes.physical_gp_recipe("lgp/CartPole-v0", budget, action_repeat=3),
+                   recipes.reward_recipe(joint_recipe("lgp/Pendulum-v0", budget, 0))):
         trained = get_model(recipe, progress=False)
         assert trained.source == "trained"
         if recipe.kind not in recipes.NETWORK_KINDS:                 # a GP fit is cached too
@@ -84,6 +93,10 @@ def test_a_tiny_model_is_stored_reloaded_verified_and_reproduced_bit_for_bit(tmp
                 np.testing.assert_array_equal(loaded.history[k], v, err_msg=k)
         if recipe.kind == "autoencoder":
             assert set(loaded.history["snapshots"]) == set(recipe.config["snapshot_epochs"]) == {1}
+        elif recipe.kind == "reward":                             # the same reward everywhere
+            z, a = torch.randn(4, 3), torch.randn(4, 1)
+            assert torch.equal(loaded.model(z, a), trained.model(z, a))
+            assert loaded.history["best_epoch"] == trained.history["best_epoch"] >= 1
         else:                                                     # the GP's evidence came with it
             S = 5 if recipe.kind == "physical_gp" else 3
             z, a = torch.randn(4, S, dtype=torch.float64), torch.randn(4, 1, dtype=torch.float64)

@@ -166,6 +166,32 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error)
 
 
+TRACE_PATTERNS = {          # what an executed page must not show a reader, and how to say it
+    r"PosixPath\(": "a printed path object",
+    r"\b\w*Warning: ": "a warning",
+    r"Kernel is running over TCP": "the kernel's connection message",
+    r"(?<![\w.])/(?:tmp|root|home|work|Users)/\S+": "a path of the machine that built it",
+}
+
+
+def output_traces(nb: nbformat.NotebookNode) -> list[str]:
+    """What an executed notebook's outputs show that belongs to the build, not the lesson: printed
+    paths (a ``PosixPath`` or the building machine's folders), warnings, kernel messages; one
+    "cell k: what (the text)" per finding."""
+    import re
+
+    found = []
+    for i, cell in enumerate(nb.cells):
+        for out in cell.get("outputs", []):
+            text = out.get("text", "") if out.get("output_type") == "stream" else \
+                out.get("data", {}).get("text/plain", "") + out.get("data", {}).get("text/markdown", "")
+            for pattern, what in TRACE_PATTERNS.items():
+                hit = re.search(pattern, str(text))
+                if hit:
+                    found.append(f"cell {i}: {what} ({hit.group(0)[:60]!r})")
+    return found
+
+
 def _sharp_figures_profile(folder: Path) -> Path:
     """An IPython folder whose kernels draw inline figures at twice the resolution (sharp on high-DPI
     screens, shown at their usual size)."""
@@ -259,6 +285,8 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
         runs.append(run)
         status = "ok" if run.error is None else f"FAILED in {run.error}"
         tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
+        for trace in output_traces(nb):
+            tqdm.write(f"    {path.stem}, {trace}: not for a reader's page")
     times = update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
     write_summary(load_results(results_dir), results_dir / "SUMMARY.md", times)
     print(f"Chapter times: {results_dir / 'SUMMARY.md'} (this build: {sum(r.seconds for r in runs) / 60:.1f} min)")

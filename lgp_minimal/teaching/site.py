@@ -203,8 +203,9 @@ def _resources(dom: str) -> list[str]:
 def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int = 120) -> list[str]:
     """Open every page of the built site in headless Chromium with name resolution switched off (so
     nothing can come from the internet) and return what a reader would find wrong: a script,
-    stylesheet or image that is not in the built folder, mathematics left as raw TeX, a page without
-    the table of contents or previous / next links. Writes a screenshot of each page to
+    stylesheet or image that is not in the built folder, mathematics left as raw TeX, a Markdown
+    table left as raw pipe text, a traceback in an output, a page without the table of contents or
+    previous / next links. Writes a screenshot of each page to
     ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
     import re
     from urllib.parse import unquote, urlparse
@@ -240,6 +241,11 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
             problems.append(f"{page.name}: mathematics left as raw TeX")
         if 'class="math' in dom and "MathJax_Preview" not in dom and "MathJax" not in text and 'class="MathJax' not in dom:
             problems.append(f"{page.name}: MathJax did not typeset the page")
+        prose = re.sub(r"<pre\b.*?</pre>", " ", main.group(0) if main else dom, flags=re.S)   # not code or its printout
+        if re.search(r"\|\s*:?-{3,}:?\s*\|", re.sub(r"<[^>]+>", " ", prose)):
+            problems.append(f"{page.name}: a Markdown table shown as raw pipe text")
+        if "Traceback (most recent call last)" in text or re.search(r'class="[^"]*\btraceback\b', dom):
+            problems.append(f"{page.name}: an output holds a traceback")
         if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
             problems.append(f"{page.name}: no table of contents or previous / next links")
     return problems
