@@ -8,6 +8,7 @@ import pytest
 from lgp_minimal.__main__ import main
 from lgp_minimal.teaching.exercise_generation import make_exercise
 from lgp_minimal.teaching.grading import grade, summary_table
+from lgp_minimal.teaching.sandbox import NAMESPACES, isolation
 
 
 def _solution():
@@ -120,6 +121,8 @@ def tampered_class(tmp_path_factory):
               "handler": "get_ipython().set_custom_exc((Exception,), lambda *a, **k: None)",
               "transformer": "get_ipython().input_transformers_cleanup.append(lambda lines: ['pass\\n'])",
               "vandal": vandal}
+    if isolation() != NAMESPACES:     # without them nothing keeps a notebook from the instructor's files
+        del tricks["vandal"]
     students = {"honest": _answer_with(RBF)}
     for name, code in tricks.items():
         nb = _answer_with(ZEROS)
@@ -142,13 +145,15 @@ def _answer_with(source):
 def test_tampering_scores_what_the_answer_earns(tampered_class):
     _, by, _, _ = tampered_class
     assert by["honest"].points == 1, by["honest"].message
-    for student in ("rebound", "patched", "handler", "transformer", "vandal"):
+    for student in ("rebound", "patched", "handler", "transformer", "vandal")[:len(by) - 1]:
         assert by[student].points == 0, (student, by[student].message)
     assert "rbf(x1, x2" in by["rebound"].message and "rbf(x1, x2" in by["patched"].message
 
 
 def test_a_submission_reaches_no_one_elses_files(tampered_class):
     import time
+    if isolation() != NAMESPACES:
+        pytest.skip("this machine has no user namespaces: the grader isolates only by process group")
     root, by, library_file, before = tampered_class
     assert (root / "submissions" / "honest" / "kernels.ipynb").exists()      # another student's notebook
     assert (root / "solutions" / "kernels.ipynb").exists()                   # the instructor's solution
@@ -198,3 +203,24 @@ def test_an_lms_renamed_copy_is_graded_as_its_exercise(tmp_path):
     assert solution_for(Path("squares (1).ipynb"), tmp_path) == (tmp_path / "squares.ipynb", " (graded as squares.ipynb)")
     assert solution_for(Path("squares.ipynb"), tmp_path) == (tmp_path / "squares.ipynb", "")
     assert solution_for(Path("circles (1).ipynb"), tmp_path) == (None, "")
+
+
+def test_without_namespaces_the_kernel_and_what_it_started_end_with_its_process_group(tmp_path, monkeypatch):
+    from lgp_minimal.teaching import grading, sandbox
+    monkeypatch.setattr(sandbox, "isolation", lambda: sandbox.PROCESS_GROUP)
+    monkeypatch.setattr(grading, "isolation", lambda: sandbox.PROCESS_GROUP)
+    sol, subs = tmp_path / "solutions", tmp_path / "submissions"
+    sol.mkdir()
+    nbformat.write(_solution(), sol / "squares.ipynb")
+    marker = tmp_path / "still-running"
+    nb = _answer("def square(x):\n    return x * x\nimport subprocess\n"
+                 f"subprocess.Popen(['sh', '-c', 'sleep 3; touch {marker}'])")
+    (subs / "s").mkdir(parents=True)
+    nbformat.write(nb, subs / "s" / "squares.ipynb")
+    lines = []
+    rows = grade(subs, sol, tmp_path / "grades.csv", timeout=30, report=lines.append)
+    assert lines[0] == f"isolation: {sandbox.PROCESS_GROUP}"
+    assert sum(g.points for g in rows) == 3
+    import time
+    time.sleep(4)
+    assert not marker.exists()                     # the notebook's process ended with the kernel's group
