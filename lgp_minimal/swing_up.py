@@ -3,10 +3,10 @@
 ``swing_up_study(budget)`` runs ``control_episodes`` MPC episodes (``agents.run_episodes``) with
 the simulator, Section 5.6's GP on physical states and the latent agent of every joint seed, the
 thesis's and two beyond it (:data:`METHODS`: the GP refit on its evidence, and the refit agent
-after on-policy rounds), and returns one record row per agent (``results.save_result``'s format): its mean return beside the
-thesis's Table 5.4, and in ``data`` the return, the first step within 30 degrees of upright and
-the angle it holds (``agents.hold_angle``) of every episode, the median seconds per action and
-the machine that ran them.
+after on-policy rounds), and returns one record row per agent (``results.save_result``'s
+format): its mean return beside the thesis's Table 5.4, and in ``data`` the return, the first
+step within 30 degrees of upright and the angle it holds (``agents.hold_angle``) of every
+episode, the median seconds per action and the machine that ran them.
 A latent agent's row also carries ``diagnose``: what its latent state holds of the velocity, its
 10-step image error, and where its reward model peaks for the pendulum at rest.
 
@@ -85,6 +85,10 @@ def summarise(runs: list[dict]) -> dict:
             "plan_time_median_s": float(np.median(np.concatenate([run["plan_time_s"] for run in runs])))}
 
 
+THESIS, REFIT, ON_POLICY = "the thesis's method", "GP refit", "GP refit and on-policy rounds"
+METHODS = (THESIS, REFIT, ON_POLICY)   # the latent agents of the study, per joint seed
+
+
 def _row(agent: str, role: str, seed, data: dict, thesis) -> dict:
     note = (f"{role}; std {data['std']:.2f} over {len(data['returns'])} episodes "
             f"({', '.join(f'{r:.1f}' for r in data['returns'])})")
@@ -118,10 +122,6 @@ def _study_row(agent: str, role: str, recipe, method: str, env, budget: Budget, 
         thesis = THESIS_RETURNS["latent"] if method == THESIS else None
         seed = recipe.config["seed"] if recipe.kind == "joint" else recipe.init_from.config["seed"]
     return _row(agent, role, seed, {"method": method, **data}, thesis)
-
-
-THESIS, REFIT, ON_POLICY = "the thesis's method", "GP refit", "GP refit and on-policy rounds"
-METHODS = (THESIS, REFIT, ON_POLICY)   # the latent agents of the study, per joint seed
 
 
 def study_agents(budget: Budget) -> list[tuple[str, str, object, str]]:
