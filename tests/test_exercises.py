@@ -232,6 +232,34 @@ def test_mm_checker_accepts_the_library_and_explains_mistakes():
         check_mm_mean(lambda *a: closed(*a, lam=lambda l: l))
     with pytest.raises(AssertionError, match="factor"):
         check_mm_mean(lambda *a: closed(*a, det=False))
+    minus_one = lambda X, beta, l, sf2, m, S: closed(X, beta, l, sf2, m, S) ** 1 * torch.det(
+        S @ torch.diag(1 / l**2) + torch.eye(len(m), dtype=X.dtype)) ** -0.5
+    with pytest.raises(AssertionError, match="exponent -1; it is -1/2"):
+        check_mm_mean(minus_one)
+
+
+def test_the_monte_carlo_check_judges_by_the_closed_form_not_by_the_answers_own_error():
+    import torch
+
+    from lgp_minimal.teaching.exercises import check_monte_carlo_mean
+
+    def estimate(square_root=True, standard_error=True):
+        def monte_carlo_mean(gp, m, S, n, generator):
+            z = torch.randn(n, len(m), generator=generator, dtype=S.dtype)
+            x = m + (z @ torch.linalg.cholesky(S).T if square_root else z @ S)
+            with torch.no_grad():
+                mu, _ = gp.predict(x)
+            return mu[:, 0].mean(), mu[:, 0].std() / (n**0.5 if standard_error else 1)
+        return monte_carlo_mean
+
+    check_monte_carlo_mean(estimate())
+    # both slips at once scored 2 of 2 when the tolerance came from the answer's own error
+    with pytest.raises(AssertionError, match="covariance S S\\^T"):
+        check_monte_carlo_mean(estimate(square_root=False, standard_error=False))
+    with pytest.raises(AssertionError, match="samples' standard deviation, the standard error divides"):
+        check_monte_carlo_mean(estimate(standard_error=False))
+    with pytest.raises(AssertionError, match="two numbers"):
+        check_monte_carlo_mean(lambda gp, m, S, n, generator: 0.25)
 
 
 def test_vae_checkers_accept_the_library_and_explain_mistakes():

@@ -29,11 +29,11 @@ from .learning_dynamics_from_visual_input import check_image_errors, check_set_e
 from .neural_networks_and_autoencoders import check_reparametrize, check_vae_loss
 from .planning_and_control import check_cem_refit, check_mpc_loop
 from .representation_learning import check_frame_errors, check_reconstruction_error, check_svr_regression
-from .sampling_trajectories import check_mm_mean
+from .sampling_trajectories import check_mm_mean, check_monte_carlo_mean
 from .transfer import check_plan_error, check_update_evidence
 
 __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterior", "check_mll",
-           "check_sod_terms", "check_logistic_lr", "check_mm_mean", "check_cem_refit", "check_mpc_loop",
+           "check_sod_terms", "check_logistic_lr", "check_mm_mean", "check_monte_carlo_mean", "check_cem_refit", "check_mpc_loop",
            "check_stack_frames", "check_cartpole_reward", "check_reconstruction_error",
            "check_svr_regression", "check_frame_errors", "check_dynamics_mean", "check_mean_propagation",
            "check_set_evidence",
