@@ -141,6 +141,9 @@ def test_check_posterior_explains_mistakes():
         check_posterior(lambda *a: (0.9 * good_posterior(*a)[0], good_posterior(*a)[1]))
     with pytest.raises(AssertionError, match="tuple"):
         check_posterior(lambda *a: good_posterior(*a)[0])
+    # K instead of K_y = K + sigma_n^2 I (with a jitter to keep it factorisable)
+    with pytest.raises(AssertionError, match="sigma_n\\^2 is left out of K_y"):
+        check_posterior(lambda x, y, xs, l, s, n: good_posterior(x, y, xs, l, s, 1e-10))
 
 
 @pytest.mark.parametrize("bad, match", [
@@ -460,6 +463,14 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
     check_image_errors(errors)
     with pytest.raises(AssertionError, match="previous frame"):
         check_image_errors(lambda *a: errors(*a, channels=slice(3, 6)))
+
+    def reshaped(model, obs0, actions, frames):
+        with torch.no_grad():
+            _, decoded = model.predict_observations(obs0, actions)
+        B, H = decoded.shape[:2]
+        return (decoded[:, :, :3].reshape(B, H, 64, 64, 3) - frames).pow(2).flatten(2).sum(-1).mean(0)
+    with pytest.raises(AssertionError, match="reshape, which scrambles the pixels"):
+        check_image_errors(reshaped)
 
     # 5.8: the reward model's data and one MPC step
     def data(model, rollouts, shift=0):

@@ -70,12 +70,28 @@ def check_posterior(student_posterior: Callable, n_cases: int = 20, seed: int = 
             mean, var = _library_gp(c).predict(c["x2"])
             _, var_y = _library_gp(c).predict(c["x2"], noise=True)
         case = _describe(N, M, D)
-        worst = max(worst, compare("the posterior mean", result[0], mean[:, 0], case))
+        noiseless_mean, noiseless_var = _posterior_without_noise(c)
+        left_out = "sigma_n^2 is left out of K_y = K + sigma_n^2 I"
+        worst = max(worst, compare("the posterior mean", result[0], mean[:, 0], case,
+                                   diagnoses={left_out: noiseless_mean}))
         worst = max(worst, compare("the posterior variance", result[1], var[:, 0], case,
                                    diagnoses={"the noise sigma_n^2 is added (that is the variance of "
-                                              "y_*, not of f_*)": var_y[:, 0]}))
+                                              "y_*, not of f_*)": var_y[:, 0], left_out: noiseless_var}))
     print(f"check_posterior: mean and variance correct on {n_cases} random cases "
           f"(max abs error {worst:.1e})")
+
+
+def _posterior_without_noise(c) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eq. (3.3.11) with K in place of K + sigma_n^2 I (the slip), NaN where K is singular."""
+    K = rbf(c["x1"], c["x1"], c["lengthscale"], c["outputscale"]) + 1e-10 * torch.eye(len(c["x1"]), dtype=DT)
+    Ks = rbf(c["x2"], c["x1"], c["lengthscale"], c["outputscale"])
+    try:
+        L = torch.linalg.cholesky(K)
+    except RuntimeError:
+        nan = torch.full((len(c["x2"]),), float("nan"), dtype=DT)
+        return nan, nan
+    v = torch.cholesky_solve(Ks.T, L)                                       # K^-1 Ks^T
+    return Ks @ torch.cholesky_solve(c["y"][:, None], L)[:, 0], c["outputscale"] - (Ks * v.T).sum(-1)
 
 
 def _mll_without_noise(c) -> torch.Tensor:

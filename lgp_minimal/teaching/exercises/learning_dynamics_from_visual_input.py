@@ -61,6 +61,8 @@ def check_image_errors(student_errors: Callable, n_cases: int = 3, seed: int = 2
                         (decoded[:, :, 3:].permute(0, 1, 3, 4, 2) - frames).pow(2).flatten(2).sum(-1).mean(0).to(DT),
                     "the error is a per-pixel mean instead of the sum over the frame":
                         (first - frames).pow(2).flatten(2).mean(-1).mean(0).to(DT),
+                    "the channels are moved last with reshape, which scrambles the pixels; permute moves axes":
+                        (decoded[:, :, :3].reshape(B, H, 64, 64, 3) - frames).pow(2).flatten(2).sum(-1).mean(0).to(DT),
                     "both frames of the observation are compared (6 channels)":
                         (both - torch.cat([frames, frames], -1)).pow(2).flatten(2).sum(-1).mean(0).to(DT)})
     print(f"check_image_errors: correct on {n_cases} random cases")
