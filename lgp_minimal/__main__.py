@@ -66,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the CSV (default: SUBMISSIONS-grades.csv beside the folder); never inside the "
                          "submissions, never over a file that is not an earlier grades.csv")
     args = parser.parse_args(argv)
+    if any(not str(o).strip() for o in (getattr(args, "only", None) or [])):
+        parser.error("--only needs non-empty names (an empty one would match everything); "
+                     "leave --only out to take them all")
 
     if args.command == "book":
         try:

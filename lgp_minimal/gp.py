@@ -29,9 +29,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from .linalg import NotPositiveDefiniteError, all_finite, sample_mvn
+from .linalg import NotPositiveDefiniteError, sample_mvn
 from .mll import ExactMLL, mll_forward
-from .posterior import MEAN_BLOCK, Posterior, mean_at, posterior
+from .posterior import MEAN_BLOCK, Posterior, checked_inputs, mean_at, posterior
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 from .progress import tqdm
@@ -240,19 +240,7 @@ class GP(nn.Module):
 
     def _check_test_x(self, test_x, dtype) -> torch.Tensor:
         """test_x as an (M, D) tensor of ``dtype``, else a ValueError saying what is wrong."""
-        x = torch.as_tensor(test_x)
-        D = self.train_x.shape[-1]
-        if x.dim() != 2 or x.shape[-1] != D:
-            hint = " (one input: x[None])" if x.dim() == 1 and x.shape[0] == D else ""
-            raise ValueError(f"test_x must be (M, {D}), the GP's D={D} input dimensions; got "
-                             f"shape {tuple(x.shape)}{hint}")
-        if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
-            raise ValueError(f"test_x must be a real tensor, got dtype {x.dtype}")
-        x = x.to(dtype=dtype, device=self.train_x.device)
-        if not all_finite(x):
-            raise ValueError("test_x contains NaN or inf (in planning: a diverged rollout or a "
-                             "NaN action)")
-        return x
+        return checked_inputs(test_x, self.train_x, dtype)
 
     def predict(self, test_x, full_cov: bool = False, noise: bool = False):
         """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function

@@ -19,6 +19,7 @@ from typing import Callable
 import torch
 
 from .kernels import log_rbf_features, rbf
+from .linalg import all_finite
 from .mll import mll_forward
 
 # Test points per block of K_* in ``Posterior.predict_mean``: up to this many there is one block
@@ -39,6 +40,25 @@ def mean_at(mean, x: torch.Tensor, n_outputs: int) -> torch.Tensor:
         raise ValueError(f"mean function returned shape {tuple(mu.shape)}, expected "
                          f"{(x.shape[0], n_outputs)}")
     return mu
+
+
+def checked_inputs(test_x, train_x: torch.Tensor, dtype: torch.dtype | None = None,
+                   name: str = "test_x") -> torch.Tensor:
+    """``test_x`` as an (M, D) tensor of ``dtype`` (default the training inputs') on the training
+    inputs' device, D their input size; else a ValueError that says what is wrong (a (D,) point,
+    another D, a complex or boolean tensor, NaN or inf). Numpy arrays and lists are taken."""
+    x = torch.as_tensor(test_x)
+    D = train_x.shape[-1]
+    if x.dim() != 2 or x.shape[-1] != D:
+        hint = " (one input: x[None])" if x.dim() == 1 and x.shape[0] == D else ""
+        raise ValueError(f"{name} must be (M, {D}), the GP's D={D} input dimensions; got "
+                         f"shape {tuple(x.shape)}{hint}")
+    if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
+        raise ValueError(f"{name} must be a real tensor, got dtype {x.dtype}")
+    x = x.to(dtype=dtype or train_x.dtype, device=train_x.device)
+    if not all_finite(x):
+        raise ValueError(f"{name} contains NaN or inf (in planning: a diverged rollout or a NaN action)")
+    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,7 +100,8 @@ class Posterior:
     def predict(self, x_star: torch.Tensor, full_cov: bool = False, noise: bool = False):
         """Eq. (3.3.11) at x_star (M, D): mean (M, E) and variance (M, E), or with ``full_cov``
         mean (M, E) and covariance (E, M, M); ``noise=True`` adds sigma_n^2. The diagonal case
-        never forms an M x M matrix. No input checks (``GP.predict`` checks)."""
+        never forms an M x M matrix. The input is checked (:func:`checked_inputs`)."""
+        x_star = checked_inputs(x_star, self.train_x, name="x_star")
         Ks = rbf(self.train_x, x_star, self.lengthscale, self.outputscale)   # (E, N, M) K_*
         # mean = mu_* + K_*^T Ky^-1 (y - mu)
         mean = self.prior_mean(x_star) + (Ks.mT @ self.alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
@@ -115,9 +136,9 @@ class Posterior:
         if not (isinstance(block, int) and block >= 1):
             raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
         dtype = dtype or self.train_x.dtype
+        x = checked_inputs(x_star, self.train_x, dtype, name="x_star")   # one pass over (M, D)
         train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
         with torch.no_grad():
-            x = x_star.to(dtype)
             query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)
             E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
             mean = query.new_empty(E, M)

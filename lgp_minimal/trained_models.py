@@ -58,9 +58,17 @@ class Obtained:
     trained_on: str = ""
 
 
+RETRAIN_VALUES = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False, "": False}
+
+
 def retrain_requested() -> bool:
-    """``$LGP_RETRAIN`` is set to 1 (or true / yes): chapters train instead of loading the store."""
-    return os.environ.get(RETRAIN_ENV_VAR, "").strip().lower() in ("1", "true", "yes")
+    """``$LGP_RETRAIN`` is 1 (or true / yes): chapters train instead of loading the store; 0, false,
+    no or unset: they load it. Any other value is refused (a typo must not silently mean "no")."""
+    value = os.environ.get(RETRAIN_ENV_VAR, "").strip().lower()
+    if value not in RETRAIN_VALUES:
+        raise ValueError(f"${RETRAIN_ENV_VAR}={os.environ[RETRAIN_ENV_VAR]!r} is not understood; set it to 1 "
+                         "(train the models) or 0 (load them from the store), or unset it")
+    return RETRAIN_VALUES[value]
 
 
 def checkpoint_file(recipe: Recipe, folder: Path | None = None) -> Path:

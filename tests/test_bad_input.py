@@ -331,3 +331,41 @@ def test_a_damaged_results_file_is_named_and_does_not_stop_the_summary(tmp_path)
     (tmp_path / "06.json").write_text("[1, 2]")
     with pytest.raises(DamagedRecordError, match="06.json is not a record"):
         load_record("06", tmp_path)
+
+
+def test_a_posterior_checks_its_inputs_like_the_gp():
+    import numpy as np
+    import torch
+
+    from lgp_minimal import GP
+    gp = GP(torch.randn(10, 3, dtype=torch.float64), torch.randn(10, dtype=torch.float64))
+    post = gp.posterior()
+    for predict in (post.predict_mean, lambda x: post.predict(x)[0]):
+        with pytest.raises(ValueError, match=r"x_star must be \(M, 3\).*one input: x\[None\]"):
+            predict(torch.zeros(3, dtype=torch.float64))
+        with pytest.raises(ValueError, match=r"x_star must be \(M, 3\)"):
+            predict(torch.zeros(4, 2, dtype=torch.float64))
+        with pytest.raises(ValueError, match="NaN or inf"):
+            predict(torch.full((2, 3), float("nan"), dtype=torch.float64))
+        with pytest.raises(ValueError, match="real tensor"):
+            predict(torch.zeros(2, 3, dtype=torch.bool))
+        x = np.random.default_rng(0).normal(size=(4, 3))          # numpy is taken as it is
+        assert torch.allclose(predict(x), gp.predict(torch.from_numpy(x))[0])
+
+
+def test_retrain_values_it_does_not_understand_are_refused(monkeypatch):
+    from lgp_minimal.trained_models import retrain_requested
+    for value, meant in (("1", True), ("yes", True), ("0", False), ("", False), (" False ", False)):
+        monkeypatch.setenv("LGP_RETRAIN", value)
+        assert retrain_requested() is meant, value
+    monkeypatch.setenv("LGP_RETRAIN", "ture")
+    with pytest.raises(ValueError, match="LGP_RETRAIN='ture' is not understood"):
+        retrain_requested()
+
+
+def test_an_empty_only_is_a_usage_error(capsys):
+    from lgp_minimal.__main__ import main
+    for command in (["book", "--only", ""], ["models", "--only", " "]):
+        with pytest.raises(SystemExit) as exit_:
+            main(command)
+        assert exit_.value.code == 2 and "--only needs non-empty names" in capsys.readouterr().err

@@ -134,6 +134,13 @@ def test_check_rbf_explains_mistakes(bad, match):
         check_rbf(bad)
 
 
+def test_a_function_that_returns_nothing_is_named_in_one_line():
+    def forgot_return(x1, x2, l, s):
+        s * torch.exp(-0.5 * (((x1[:, None] - x2[None]) / l) ** 2).sum(-1))
+    with pytest.raises(AssertionError, match=r"is None: your function returns nothing; does it end with `return"):
+        check_rbf(forgot_return)
+
+
 def test_check_posterior_explains_mistakes():
     with pytest.raises(AssertionError, match="noise sigma_n\\^2 is added"):
         check_posterior(lambda *a: (good_posterior(*a)[0], good_posterior(*a)[1] + a[5]))

@@ -58,6 +58,8 @@ def call_student(fn, *args):
 
 
 def _tensor(name: str, value) -> torch.Tensor:
+    if value is None:
+        raise CheckFailed(f"{name} is None: your function returns nothing; does it end with `return ...`?")
     if not isinstance(value, torch.Tensor):
         raise CheckFailed(f"{name} should be a torch.Tensor, got {type(value).__name__}")
     return value.to(DT)
