@@ -89,11 +89,13 @@ def test_site_check_names_raw_tables_and_tracebacks(tmp_path):
     if _chromium() is None:
         pytest.skip("no Chromium on this machine (.ci/run installs it)")
     page = ('<html><body><div class="bd-sidebar-primary"></div><main><p>| a | b |\n|---|---|\n| 1 | 2 |</p>'
-            '<pre>Traceback (most recent call last):\n  File "x.py"</pre></main>'
+            '<pre>Traceback (most recent call last):\n  File "x.py"</pre><a href="page.html#top">here</a>'
+            '<a href="05_9_missing.html">5.9</a></main>'
             '<div class="prev-next-area"></div></body></html>')
     (tmp_path / "page.html").write_text(page)
     problems = check_site(tmp_path, tmp_path / "shots")
-    assert problems == ["page.html: a Markdown table shown as raw pipe text", "page.html: an output holds a traceback"]
+    assert problems == ["page.html: links to 05_9_missing.html, which is not in the built site",
+                        "page.html: a Markdown table shown as raw pipe text", "page.html: an output holds a traceback"]
 
 
 def test_verdicts_beside_the_thesis():

@@ -204,8 +204,8 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
     """Open every page of the built site in headless Chromium with name resolution switched off (so
     nothing can come from the internet) and return what a reader would find wrong: a script,
     stylesheet or image that is not in the built folder, mathematics left as raw TeX, a Markdown
-    table left as raw pipe text, a traceback in an output, a page without the table of contents or
-    previous / next links. Writes a screenshot of each page to
+    table left as raw pipe text, a traceback in an output, a link to a page that is not in the
+    site, a page without the table of contents or previous / next links. Writes a screenshot of each page to
     ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
     import re
     from urllib.parse import unquote, urlparse
@@ -235,6 +235,10 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
                 problems.append(f"{page.name}: loads {ref} from the internet")
             elif not parsed.scheme and not (page.parent / unquote(parsed.path)).exists():
                 problems.append(f"{page.name}: {ref} is missing from the built folder")
+        for href in re.findall(r'<a\b[^>]*\bhref="([^"#?]+\.html)(?:[#?][^"]*)?"', dom):
+            target = urlparse(href)
+            if not target.scheme and not href.startswith("//") and not (page.parent / unquote(target.path)).exists():
+                problems.append(f"{page.name}: links to {href}, which is not in the built site")
         main = re.search(r'<main\b.*?</main>', dom, re.S)
         text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)\b.*?</\1>", " ", main.group(0) if main else dom, flags=re.S))
         if "$$" in text or re.search(r"\\\(|\\\[", text):
