@@ -153,8 +153,22 @@ class JointConfig:
             raise ValueError("the prediction term is part of the MLL objective; use objective='mll'")
         if self.objective == "kl" and not self.probabilistic:
             raise ValueError("the KL objective needs probabilistic=True (Section 4.4.1)")
-        if not (np.isfinite(self.prediction) and self.prediction >= 0):
+        positive = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise ValueError(f"JointConfig.seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.probabilistic, bool):
+            raise ValueError(f"JointConfig.probabilistic must be True or False, got {self.probabilistic!r}")
+        if not (isinstance(self.prediction, (int, float)) and not isinstance(self.prediction, bool)
+                and np.isfinite(self.prediction) and self.prediction >= 0):
             raise ValueError(f"prediction must be a number >= 0, got {self.prediction!r}")
+        if not positive(self.lr):
+            raise ValueError(f"JointConfig.lr must be a finite number > 0 (Adam's step size), got {self.lr!r}")
+        if not (isinstance(self.gp_lr, (tuple, list)) and len(self.gp_lr) == 2 and all(positive(v) for v in self.gp_lr)):
+            raise ValueError(f"JointConfig.gp_lr must be two finite numbers > 0, (eta0, eta*) of Eq. (5.7.1), "
+                             f"got {self.gp_lr!r}")
+        if self.turn_epoch is not None and not positive(self.turn_epoch):
+            raise ValueError(f"JointConfig.turn_epoch must be a number > 0 (E of Eq. (5.7.1)) or None, "
+                             f"got {self.turn_epoch!r}")
 
     @property
     def turn(self) -> float:

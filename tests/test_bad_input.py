@@ -369,3 +369,16 @@ def test_an_empty_only_is_a_usage_error(capsys):
         with pytest.raises(SystemExit) as exit_:
             main(command)
         assert exit_.value.code == 2 and "--only needs non-empty names" in capsys.readouterr().err
+
+
+def test_a_joint_config_names_each_field_it_cannot_use():
+    from lgp_minimal.latent_training import JointConfig
+    base = dict(epochs=2, batch_size=8, evidence=16, width=4)
+    JointConfig(**base, lr=1e-3, gp_lr=(0.1, 0.01), turn_epoch=1.5, seed=3, probabilistic=True, objective="kl")
+    for change, match in ((dict(lr=float("nan")), "lr must be"), (dict(lr=-1e-3), "lr must be"),
+                          (dict(gp_lr=(0.1,)), "gp_lr must be two"), (dict(gp_lr=(0.1, float("inf"))), "gp_lr must be two"),
+                          (dict(turn_epoch=-1), "turn_epoch must be"), (dict(seed=1.5), "seed must be"),
+                          (dict(seed=-1), "seed must be"), (dict(probabilistic="yes"), "probabilistic must be"),
+                          (dict(prediction="1"), "prediction must be")):
+        with pytest.raises(ValueError, match=match):
+            JointConfig(**base, **change)
