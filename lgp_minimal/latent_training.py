@@ -241,6 +241,11 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     if not isinstance(config, JointConfig):
         raise TypeError(f"config must be a JointConfig (e.g. recipes.joint_config(budget)), got "
                         f"{type(config).__name__}")
+    for name, split in (("train", train), ("val", val)):
+        if split.actions.shape[0] == 0 or split.actions.shape[1] == 0:
+            raise ValueError(f"{name} holds no transitions (shape {tuple(split.actions.shape)}): the joint "
+                             "model trains on train and picks its epoch on val; give each at least one "
+                             "sequence (recipes.joint_data returns train, val, test)")
     epochs, batch, seed = config.epochs, config.batch_size, config.seed
     turn = config.turn
     torch.manual_seed(seed)

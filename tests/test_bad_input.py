@@ -382,3 +382,14 @@ def test_a_joint_config_names_each_field_it_cannot_use():
                           (dict(prediction="1"), "prediction must be")):
         with pytest.raises(ValueError, match=match):
             JointConfig(**base, **change)
+
+
+def test_joint_training_refuses_an_empty_validation_set_before_training():
+    from lgp_minimal.latent_training import JointConfig, train_joint
+    from lgp_minimal.recipes import joint_data
+    from lgp_minimal import get_budget
+    train, val, _ = joint_data("lgp/Pendulum-v0", get_budget("ci"), progress=False)
+    empty = train.split(0, train.n_rollouts)[0]
+    with pytest.raises(ValueError, match="val holds no transitions"):
+        train_joint("lgp/Pendulum-v0", train, empty, JointConfig(epochs=1, batch_size=8, evidence=16, width=4),
+                    progress=False)
