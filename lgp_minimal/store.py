@@ -107,9 +107,10 @@ def load(key: str, folder: Path | None = None) -> tuple[dict, dict] | None:
     if entry is None:
         return None
     path = folder / entry["file"]
-    if not path.exists():
+    if not path.is_file():
+        what = "a folder, not a file" if path.is_dir() else "missing"
         raise StoreError(f"stored model {path} ({entry['name']}) is listed in the manifest but "
-                         f"missing; {RESTORE_HINT}")
+                         f"{what}; {RESTORE_HINT}")
     digest = file_sha256(path)
     if digest != entry["sha256"]:
         raise StoreError(f"stored model {path} ({entry['name']}) is damaged or was changed: its "
@@ -129,7 +130,12 @@ def load(key: str, folder: Path | None = None) -> tuple[dict, dict] | None:
 def verify(folder: Path | None = None) -> list[str]:
     """Problems of the store: every manifest entry's file present, with its sha256 and key.
     Returns one line per problem (empty: the store is sound)."""
-    folder = folder or store_dir()
+    folder = Path(folder or store_dir())
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        return [f"the store {folder} {what} (${STORE_ENV_VAR} or models/ beside the package); {RESTORE_HINT}"]
+    if not (folder / MANIFEST).is_file():
+        return [f"the store {folder} has no {MANIFEST}; {RESTORE_HINT}"]
     problems = []
     for key in read_manifest(folder)["models"]:
         try:

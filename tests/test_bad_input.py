@@ -393,3 +393,22 @@ def test_joint_training_refuses_an_empty_validation_set_before_training():
     with pytest.raises(ValueError, match="val holds no transitions"):
         train_joint("lgp/Pendulum-v0", train, empty, JointConfig(epochs=1, batch_size=8, evidence=16, width=4),
                     progress=False)
+
+
+def test_the_store_check_names_a_missing_store_a_missing_file_and_a_folder_in_its_place(tmp_path):
+    import json
+
+    from lgp_minimal import store
+    assert "does not exist" in store.verify(tmp_path / "nowhere")[0]
+    (tmp_path / "file").write_text("x")
+    assert "is not a folder" in store.verify(tmp_path / "file")[0]
+    (tmp_path / "empty").mkdir()
+    assert "has no manifest.json" in store.verify(tmp_path / "empty")[0]
+    folder = tmp_path / "store"
+    folder.mkdir()
+    entries = {"k1": {"name": "gone", "file": "gone.pt", "sha256": "0" * 64},
+               "k2": {"name": "dir", "file": "dir.pt", "sha256": "0" * 64}}
+    (folder / "manifest.json").write_text(json.dumps({"notes": [], "models": entries}))
+    (folder / "dir.pt").mkdir()
+    problems = store.verify(folder)
+    assert len(problems) == 2 and "missing" in problems[0] and "a folder, not a file" in problems[1]
