@@ -10,6 +10,14 @@ from lgp_minimal.teaching.exercise_generation import generate_exercises, make_ex
 from lgp_minimal.teaching.exercises import check_mll, check_posterior, check_rbf
 
 
+@pytest.mark.parametrize("marker", ["## BEGIN SOLUTION", "#### END SOLUTION", "### begin solution", "# END SOLUTION"])
+def test_a_solution_marker_written_wrongly_is_refused_instead_of_publishing_the_solution(marker):
+    src = f"def f():\n    ### BEGIN SOLUTION\n    return 42\n    ### END SOLUTION\n".replace(
+        "### BEGIN SOLUTION" if "BEGIN" in marker.upper() else "### END SOLUTION", marker)
+    with pytest.raises(ValueError, match="would publish the solution"):
+        strip_solutions(src)
+
+
 def test_strip_solutions_keeps_hints_and_indentation():
     src = ("def f(x):\n    ### BEGIN SOLUTION\n    # Hint: square it.\n    y = x * x\n"
            "    return y\n    ### END SOLUTION\n\nprint('after')")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 import time
 from pathlib import Path
@@ -50,6 +51,11 @@ def strip_solutions(source: str, markdown: bool = False) -> str:
     out, region, indent = [], None, ""
     for line in source.splitlines():
         stripped = line.strip()
+        near = re.match(r"#+\s*(BEGIN|END)\s+SOLUTION\b", stripped, flags=re.I)
+        if near and not stripped.startswith((BEGIN, END)):
+            marker = BEGIN if near.group(1).upper() == "BEGIN" else END
+            raise ValueError(f"the marker {stripped!r} is not {marker!r} (three '#', upper case); as "
+                             f"written it would publish the solution in the exercise. Cell:\n{source}")
         if stripped.startswith(BEGIN):
             if region is not None:
                 raise ValueError(f"nested {BEGIN!r} in cell:\n{source}")
