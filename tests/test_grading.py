@@ -224,3 +224,14 @@ def test_without_namespaces_the_kernel_and_what_it_started_end_with_its_process_
     import time
     time.sleep(4)
     assert not marker.exists()                     # the notebook's process ended with the kernel's group
+
+
+def test_the_folders_hidden_from_a_kernel_never_hold_python_or_the_library(tmp_path):
+    import sys
+
+    from lgp_minimal.teaching.grading import LIBRARY, hidden_folders
+    repo = LIBRARY.parent
+    hidden = hidden_folders(tmp_path / "submissions", tmp_path / "solutions", repo / "submissions-grades.csv")
+    assert (tmp_path / "submissions").resolve() in hidden and (tmp_path / "solutions").resolve() in hidden
+    assert repo.resolve() not in hidden                                  # the grades beside the library: not hidden
+    assert not any(h == p or h in p.parents for h in hidden for p in (LIBRARY, Path(sys.executable).resolve()))

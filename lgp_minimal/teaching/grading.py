@@ -315,6 +315,19 @@ def _check_out(out_csv: Path, submissions_dir: Path) -> None:
                              "left as it is: choose another file or move it away")
 
 
+def hidden_folders(submissions_dir: Path, solutions_dir: Path, out_csv: Path) -> list[Path]:
+    """The folders a submission's kernel sees empty: the submissions, the solutions, the grades'
+    folder and the instructor's ``$HOME``, each unless Python or the library lives in it (the
+    kernel needs them; in the sandbox they are read-only)."""
+    needed = [LIBRARY, Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(), Path(sys.executable).resolve()]
+    folders = [Path(submissions_dir), Path(solutions_dir), Path(out_csv).resolve().parent, Path.home()]
+    out = []
+    for folder in (f.resolve() for f in folders):
+        if folder not in out and not any(folder == p or folder in p.parents for p in needed):
+            out.append(folder)
+    return out
+
+
 class GradingInterrupted(Exception):
     """Raised inside :func:`grade` by SIGTERM, like Ctrl-C."""
 
@@ -331,11 +344,7 @@ def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = Non
     out_csv = Path(out_csv) if out_csv else default_out(submissions_dir)
     _check_out(out_csv, submissions_dir)
     paths = [p for p in sorted(submissions_dir.rglob("*.ipynb")) if ".ipynb_checkpoints" not in p.parts]
-    hide = [submissions_dir, Path(solutions_dir), out_csv.resolve().parent]
-    home = Path.home().resolve()
-    needed = [LIBRARY, Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(), Path(sys.executable).resolve()]
-    if not any(home == p or home in p.parents for p in needed):
-        hide.append(home)                             # the instructor's own files, unless Python or the library is there
+    hide = hidden_folders(submissions_dir, Path(solutions_dir), out_csv)
     report(f"isolation: {isolation()}")
     digest = library_digest()
     rows, done = [], 0
