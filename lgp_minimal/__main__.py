@@ -16,7 +16,7 @@ from pathlib import Path
 from .budget import BUDGETS, get_device
 from .files import NotWritableError
 from .teaching.book import REPO_ROOT, build_book
-from .teaching.exercise_generation import generate_exercises
+from .teaching.exercise_generation import UNREADABLE, generate_exercises
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,10 +131,12 @@ def exercises_command(args, parser) -> int:
         return 1 if stale else 0
     written = generate_exercises(args.solutions_dir, args.exercises_dir, force=args.force)
     print(f"wrote {len(written)} exercise notebook(s)" + "".join(f"\n  {p}" for p in written))
+    unreadable = False
     for path, state in exercise_status(args.solutions_dir, args.exercises_dir).items():
         if state != "up to date":
             print(f"left alone: {path}: {STATUS_TEXT[state]}")
-    return 0
+            unreadable |= state in UNREADABLE
+    return 1 if unreadable else 0
 
 
 def models_command(args, parser) -> int:

@@ -1,5 +1,6 @@
 """The exercise mechanism: the generator, and the checkers against right and wrong answers."""
 import math
+from pathlib import Path
 
 import nbformat
 import pytest
@@ -521,3 +522,23 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
 
     with pytest.raises(AssertionError, match="changes its input `b` in place"):
         check_plan_error(mutating)
+
+
+def test_a_truncated_notebook_is_named_and_the_others_are_regenerated(tmp_path, capsys):
+    import shutil
+
+    from lgp_minimal.__main__ import main
+    sol, ex = tmp_path / "solutions", tmp_path / "exercises"
+    sol.mkdir()
+    ex.mkdir()
+    ROOT = Path(__file__).resolve().parents[1]
+    shutil.copy(ROOT / "solutions" / "04_7_planning_and_control_exercises.ipynb", sol)
+    shutil.copy(ROOT / "solutions" / "03_3_gaussian_processes_exercises.ipynb", sol)
+    (sol / "05_1_broken_exercises.ipynb").write_text('{"cells": [{"cell_type": "code", "sou')   # truncated
+    (ex / "03_3_gaussian_processes_exercises.ipynb").write_text('{"cells": ')                # truncated
+    code = main(["exercises", "--solutions-dir", str(sol), "--exercises-dir", str(ex)])
+    out = capsys.readouterr().out
+    assert code == 1 and (ex / "04_7_planning_and_control_exercises.ipynb").exists()
+    assert "05_1_broken_exercises.ipynb: its solution notebook in solutions/ cannot be read" in out
+    assert "03_3_gaussian_processes_exercises.ipynb: cannot be read" in out
+    assert (ex / "03_3_gaussian_processes_exercises.ipynb").read_text() == '{"cells": '         # left as it is

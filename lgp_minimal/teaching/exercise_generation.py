@@ -121,7 +121,12 @@ STATUS_TEXT = {
     "edited": "edited since it was generated: someone's answers may be in it. Regenerating leaves it "
               "alone; `python -m lgp_minimal exercises --force` backs it up to exercises/.backup/ first",
     "orphaned": "has no solution notebook in solutions/",
+    "solution unreadable": "its solution notebook in solutions/ cannot be read (truncated, or not a notebook); "
+                           "restore it (`git checkout -- solutions/`): the other exercises are regenerated",
+    "unreadable": "cannot be read (truncated, or not a notebook) and is left as it is; restore it "
+                  "(`git checkout -- exercises/`) or move it away, then regenerate",
 }
+UNREADABLE = ("solution unreadable", "unreadable")
 
 
 def _generated(src: Path) -> tuple[nbformat.NotebookNode, str]:
@@ -138,13 +143,23 @@ def _survey(solutions_dir: Path, exercises_dir: Path) -> dict[Path, tuple[str, s
     survey = {}
     for src in sorted(solutions_dir.glob("*.ipynb")):
         target = exercises_dir / src.name
-        blank, text = _generated(src)
+        try:
+            blank, text = _generated(src)
+        except (ValueError, KeyError, AttributeError, UnicodeDecodeError, nbformat.reader.NotJSONError) as err:
+            if "would publish the solution" in str(err):   # a marker written wrongly: a real error
+                raise ValueError(f"{src}: {err}") from None
+            survey[target] = ("solution unreadable", None)
+            continue
         if not target.exists():
             state = "missing"
         elif target.read_text() == text:
             state = "up to date"
         else:
-            current = nbformat.read(target, as_version=4)
+            try:
+                current = nbformat.read(target, as_version=4)
+            except (ValueError, KeyError, AttributeError, UnicodeDecodeError, nbformat.reader.NotJSONError):
+                survey[target] = ("unreadable", text)
+                continue
             recorded = current.metadata.get("lgp_exercise", {}).get("generated_sources")
             untouched = sources_fingerprint(current) in (recorded, blank.metadata["lgp_exercise"]["generated_sources"])
             state = "out of date" if untouched else "edited"
