@@ -208,3 +208,25 @@ def test_the_introduction_lists_every_chapter_with_what_to_read_first():
     for path in CHAPTERS:
         assert f"`{path.stem}`" in guide
     assert guide.count("\n| `") == len(CHAPTERS)
+
+
+def test_sigterm_stops_the_book_without_publishing_the_interrupted_chapter(tmp_path):
+    import os
+    import signal
+    import time
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "lgp_minimal", "book", "--budget", "ci", "--only", "03_3",
+                             "--build-dir", str(tmp_path)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    for line in proc.stdout:                       # wait until the build runs, then a kernel is busy
+        lines.append(line)
+        if line.startswith("Building"):
+            break
+    time.sleep(6)
+    proc.send_signal(signal.SIGTERM)
+    out = "".join(lines) + proc.stdout.read()
+    assert proc.wait(timeout=120) == 130, out
+    assert "STOPPED after 0 of 1 chapter(s)" in out and "Traceback" not in out
+    assert not (tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb").exists()
+    assert not (tmp_path / "html").exists()
