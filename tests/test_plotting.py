@@ -58,3 +58,20 @@ def test_animation_html_needs_nothing_from_the_internet():
     plt.close(fig)
     assert "http" not in page.replace("http-equiv", "") and '<i class="fa' not in page
     assert page.count("<button") == 9 and "\u25b6" in page             # the buttons, with characters
+
+
+def test_a_latent_scatter_has_its_colour_bar_and_axis_names():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from lgp_minimal.teaching.plotting import latent_scatter3d
+    fig = plt.figure()
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    latent_scatter3d(ax, np.random.default_rng(0).normal(size=(20, 3)), np.linspace(-3, 3, 20), "angle", "t")
+    assert ax.get_xlabel() == "z1" and ax.get_zlabel() == "z3"
+    assert [a.get_ylabel() for a in fig.axes[1:]] == ["angle (rad)"]           # the colour bar
+    with pytest.raises(ValueError, match="by must be one of"):
+        latent_scatter3d(ax, np.zeros((2, 3)), np.zeros(2), "speed", "t")
+    plt.close(fig)

@@ -28,6 +28,29 @@ def plot_gp_1d(ax, x, mean, var, samples=None, data=None, title: str | None = No
     return ax
 
 
+COLOURINGS = {"angle": ("hsv", "angle (rad)"), "velocity": ("coolwarm", "angular velocity (rad/s)")}
+
+
+def latent_scatter3d(ax, points, colour, by: str, title: str, axis_names=("z1", "z2", "z3"), fontsize: int = 9):
+    """A 3-D scatter of the first three coordinates of ``points`` (N, >= 3) coloured by ``colour``
+    (N,), what it is given by ``by`` (a key of :data:`COLOURINGS`: its colour map and the colour
+    bar's label), with the axes named (``axis_names``; tick labels left out: a learned latent
+    space has no units) and a colour bar. Returns the scatter."""
+    if by not in COLOURINGS:
+        raise ValueError(f"by must be one of {list(COLOURINGS)}, got {by!r}")
+    cmap, label = COLOURINGS[by]
+    points = _np(points)
+    drawn = ax.scatter(points[:, 0], points[:, 1], points[:, 2], c=_np(colour), cmap=cmap, s=3)
+    ax.set_title(title, fontsize=fontsize)
+    ax.set_xticklabels([]), ax.set_yticklabels([]), ax.set_zticklabels([])
+    for set_label, name in zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), axis_names):
+        set_label(name, fontsize=fontsize - 1, labelpad=-10)
+    bar = ax.figure.colorbar(drawn, ax=ax, shrink=0.55, pad=0.08)
+    bar.set_label(label, fontsize=fontsize - 1)
+    bar.ax.tick_params(labelsize=fontsize - 2)
+    return drawn
+
+
 def slider_figure(draw, sliders: dict, columns: int = 3):
     """Sliders above one figure that follows them.
 
