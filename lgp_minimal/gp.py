@@ -31,7 +31,7 @@ from torch import nn
 
 from .linalg import NotPositiveDefiniteError, sample_mvn
 from .mll import ExactMLL, mll_forward
-from .posterior import MEAN_BLOCK, Posterior, checked_inputs, mean_at, posterior
+from .posterior import MEAN_BLOCK, Posterior, mean_at, posterior
 from .priors import gamma_log_prob
 from .priors import snr_penalty as _snr_penalty  # GP.fit has a boolean argument of this name
 from .progress import tqdm
@@ -238,30 +238,24 @@ class GP(nn.Module):
                                                   self.outputscale, self.noise, self.mean))
         return self._posterior[1]
 
-    def _check_test_x(self, test_x, dtype) -> torch.Tensor:
-        """test_x as an (M, D) tensor of ``dtype``, else a ValueError saying what is wrong."""
-        return checked_inputs(test_x, self.train_x, dtype)
-
     def predict(self, test_x, full_cov: bool = False, noise: bool = False):
         """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function
-        (``Posterior.predict`` after checking the input).
+        (``Posterior.predict``, which checks the input).
 
         Returns:
             mean (M, E) and variance (M, E); with ``full_cov=True`` mean (M, E) and
             covariance (E, M, M). ``noise=True`` adds sigma_n^2 (the predictive of y).
         """
-        return self.posterior().predict(self._check_test_x(test_x, self.train_x.dtype),
-                                        full_cov=full_cov, noise=noise)
+        return self.posterior().predict(test_x, full_cov=full_cov, noise=noise, name="test_x")
 
     def predict_mean(self, test_x: torch.Tensor, dtype: torch.dtype | None = None,
                      block: int = MEAN_BLOCK) -> torch.Tensor:
         """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E)
-        (``Posterior.predict_mean``; the input is checked as in ``predict`` at the cost of one
-        sum). Without gradients only; with them it falls back to ``predict``."""
+        (``Posterior.predict_mean``, which checks the input as ``predict`` does at the cost of
+        one sum). Without gradients only; with them it falls back to ``predict``."""
         if self._needs_graph() or (torch.is_tensor(test_x) and test_x.requires_grad):
             return self.predict(test_x)[0]
-        x = self._check_test_x(test_x, dtype or self.train_x.dtype)
-        return self.posterior().predict_mean(x, dtype=dtype, block=block)
+        return self.posterior().predict_mean(test_x, dtype=dtype, block=block, name="test_x")
 
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
                          noise: bool = False) -> torch.Tensor:

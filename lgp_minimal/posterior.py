@@ -97,11 +97,13 @@ class Posterior:
         """mu(x): (M, D) -> (M, E)."""
         return mean_at(self.mean, x, self.n_outputs)
 
-    def predict(self, x_star: torch.Tensor, full_cov: bool = False, noise: bool = False):
+    def predict(self, x_star: torch.Tensor, full_cov: bool = False, noise: bool = False, *,
+                name: str = "x_star"):
         """Eq. (3.3.11) at x_star (M, D): mean (M, E) and variance (M, E), or with ``full_cov``
         mean (M, E) and covariance (E, M, M); ``noise=True`` adds sigma_n^2. The diagonal case
-        never forms an M x M matrix. The input is checked (:func:`checked_inputs`)."""
-        x_star = checked_inputs(x_star, self.train_x, name="x_star")
+        never forms an M x M matrix. The input is checked (:func:`checked_inputs`; ``name`` is
+        what its errors call it)."""
+        x_star = checked_inputs(x_star, self.train_x, name=name)
         Ks = rbf(self.train_x, x_star, self.lengthscale, self.outputscale)   # (E, N, M) K_*
         # mean = mu_* + K_*^T Ky^-1 (y - mu)
         mean = self.prior_mean(x_star) + (Ks.mT @ self.alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
@@ -119,7 +121,7 @@ class Posterior:
         return mean, var.mT                                               # (M, E), (M, E)
 
     def predict_mean(self, x_star: torch.Tensor, dtype: torch.dtype | None = None,
-                     block: int = MEAN_BLOCK) -> torch.Tensor:
+                     block: int = MEAN_BLOCK, *, name: str = "x_star") -> torch.Tensor:
         """The mean of Eq. (3.3.11) only, fast for the planners' thousands of inputs, no
         gradients: x_star (M, D) -> (M, E), computed in ``dtype`` (default the GP's).
 
@@ -136,7 +138,7 @@ class Posterior:
         if not (isinstance(block, int) and block >= 1):
             raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
         dtype = dtype or self.train_x.dtype
-        x = checked_inputs(x_star, self.train_x, dtype, name="x_star")   # one pass over (M, D)
+        x = checked_inputs(x_star, self.train_x, dtype, name=name)       # one pass over (M, D)
         train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
         with torch.no_grad():
             query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)

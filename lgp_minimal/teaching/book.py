@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +33,7 @@ from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
 from ..results import RESULTS_ENV_VAR, load_results, verdict
+from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
@@ -154,9 +154,8 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
         error = f"cell {current['index']}: {type(exc).__name__}: {exc}"
     finally:
         bar.close()
-    if hasattr(client, "_async_cleanup_kernel_future"):
-        # nbclient answered Ctrl-C or SIGTERM by ending the kernel: the build stops, and this
-        # half-run chapter is not written where the site would publish it
+    if kernel_was_signalled(client):
+        # the build stops, and this half-run chapter is not written where the site would publish it
         raise KeyboardInterrupt
     if error is None:                               # errors that do not stop a cell (display hooks)
         for i, cell in enumerate(nb.cells):
@@ -284,25 +283,23 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
     runs = []
     print(f"Building {len(chapters)} chapter(s) at the {budget.name!r} budget, training on {device}, "
           f"into {build_dir}")
-    previous = signal.signal(signal.SIGTERM, _stop)
     try:
-        for path in tqdm(chapters, desc="book", unit="chapter"):
-            signal.signal(signal.SIGTERM, _stop)        # a kernel run replaces it with its own
-            nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout,
-                                      device)
-            runs.append(run)
-            status = "ok" if run.error is None else f"FAILED in {run.error}"
-            tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
-            for trace in output_traces(nb):
-                tqdm.write(f"    {path.stem}, {trace}: not for a reader's page")
+        with sigterm_as_interrupt() as rearm:
+            for path in tqdm(chapters, desc="book", unit="chapter"):
+                rearm()
+                nb, run = execute_chapter(path, budget.name, build_dir / "notebooks", results_dir, timeout,
+                                          device)
+                runs.append(run)
+                status = "ok" if run.error is None else f"FAILED in {run.error}"
+                tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
+                for trace in output_traces(nb):
+                    tqdm.write(f"    {path.stem}, {trace}: not for a reader's page")
     except KeyboardInterrupt:
         if runs:
             update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
         print(f"STOPPED after {len(runs)} of {len(chapters)} chapter(s): the interrupted chapter was not "
               "written and the site was not published; run the command again to build the rest")
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     times = update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
     write_summary(load_results(results_dir), results_dir / "SUMMARY.md", times)
     print(f"Chapter times: {results_dir / 'SUMMARY.md'} (this build: {sum(r.seconds for r in runs) / 60:.1f} min)")
@@ -313,10 +310,6 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
     if site_error:
         print(f"FAILED: the book site: {site_error}")
     return 1 if failed or site_error else 0
-
-
-def _stop(signum, frame):
-    raise KeyboardInterrupt
 
 
 def publish_site(build_dir: Path, budget_name: str, device: str) -> str | None:

@@ -49,6 +49,7 @@ import nbformat
 
 from ..files import atomic_write
 from .exercise_generation import CELL_KEY
+from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .sandbox import isolation, kernel_prefix
 
 CHECK_TAG = "check"
@@ -215,8 +216,8 @@ def _run(nb: nbformat.NotebookNode, folder: Path, cwd: Path, timeout: int, hide:
                 os.killpg(group["pgid"], signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
                 pass
-    # nbclient answers Ctrl-C or SIGTERM during a run by ending the kernel; grading stops too
-    nb.metadata["grading_signal"] = hasattr(client, "_async_cleanup_kernel_future")
+    if kernel_was_signalled(client):                  # Ctrl-C or SIGTERM: grading stops too
+        raise KeyboardInterrupt
     return nb
 
 
@@ -271,8 +272,6 @@ def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int =
         shutil.copytree(path.parent, work, symlinks=True,
                         ignore=lambda d, names: [n for n in names if n == ".ipynb_checkpoints"])
         graded = _run(nb, folder, work, timeout, list(hide or []))
-    if graded.metadata.get("grading_signal"):
-        raise KeyboardInterrupt
     problem = graded.metadata.get("grading_error")
     rows = []
     for cell in graded.cells:
@@ -328,8 +327,8 @@ def hidden_folders(submissions_dir: Path, solutions_dir: Path, out_csv: Path) ->
     return out
 
 
-class GradingInterrupted(Exception):
-    """Raised inside :func:`grade` by SIGTERM, like Ctrl-C."""
+class LibraryChanged(Exception):
+    """A submission changed the library's files: grading stops (raised inside :func:`grade`)."""
 
 
 def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = None,
@@ -348,34 +347,28 @@ def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = Non
     report(f"isolation: {isolation()}")
     digest = library_digest()
     rows, done = [], 0
-    previous = signal.signal(signal.SIGTERM, _raise_interrupted)
     try:
-        for path in paths:
-            signal.signal(signal.SIGTERM, _raise_interrupted)      # a kernel run replaces it with its own
-            relative = path.relative_to(submissions_dir)
-            student = relative.parts[0] if len(relative.parts) > 1 else "-"
-            rows += grade_notebook(path, student, solutions_dir, timeout, hide)
-            done += 1
-            if library_digest() != digest:
-                rows.append(Grade(student, path.name, "-", 0, 0, "this submission changed the library's files"))
-                raise GradingInterrupted(f"{relative} changed the library's files in {LIBRARY}; restore them "
+        with sigterm_as_interrupt() as rearm:
+            for path in paths:
+                rearm()
+                relative = path.relative_to(submissions_dir)
+                student = relative.parts[0] if len(relative.parts) > 1 else "-"
+                rows += grade_notebook(path, student, solutions_dir, timeout, hide)
+                done += 1
+                if library_digest() != digest:
+                    rows.append(Grade(student, path.name, "-", 0, 0, "this submission changed the library's files"))
+                    raise LibraryChanged(f"{relative} changed the library's files in {LIBRARY}; restore them "
                                          "(git checkout lgp_minimal) before grading again")
-    except (KeyboardInterrupt, GradingInterrupted) as exc:
-        why = str(exc) if isinstance(exc, GradingInterrupted) and str(exc) else "interrupted"
+    except (KeyboardInterrupt, LibraryChanged) as exc:
+        why = str(exc) or "interrupted"
         rows.append(Grade("-", "-", "interrupted", 0, 0, f"grading stopped after {done} of {len(paths)} notebooks: {why}"))
         report(f"grading stopped after {done} of {len(paths)} notebooks ({why}); the CSV holds those")
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(HEADER)
     writer.writerows([[g.student, g.notebook, g.check, g.points, g.max_points, g.message] for g in rows])
     atomic_write(out_csv, text.getvalue().encode())
     return rows
-
-
-def _raise_interrupted(signum, frame):
-    raise GradingInterrupted("SIGTERM")
 
 
 def summary_table(rows: list[Grade]) -> str:
