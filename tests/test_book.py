@@ -227,6 +227,8 @@ def test_sigterm_stops_the_book_without_publishing_the_interrupted_chapter(tmp_p
     proc.send_signal(signal.SIGTERM)
     out = "".join(lines) + proc.stdout.read()
     assert proc.wait(timeout=120) == 130, out
-    assert "STOPPED after 0 of 1 chapter(s)" in out and "Traceback" not in out
+    assert "STOPPED after 0 of 1 chapter(s)" in out
+    # no traceback of the build itself (the ended kernel may print its own on the way out)
+    assert "lgp_minimal/teaching" not in out and "lgp_minimal/__main__" not in out, out
     assert not (tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb").exists()
     assert not (tmp_path / "html").exists()
