@@ -14,7 +14,10 @@ and watches during training what the latents hold (``representation.latent_conte
 
 The Pendulum runs: the stored AE as it is; batch 64 for five times its epochs; batch 32 with a
 learning rate of 3e-3; the thesis's width 32 (batch 64); the thesis's rollouts of 75 steps (batch
-64). Then the same measures for the stored joint models of Section 5.7 (every joint seed), whose
+64); the stored settings for five times the epochs; and the same with the motion term of
+``autoencoders`` (the squared error of the frame difference, weight lambda = 20 as the stored "AE +
+motion term" and 100), which chapter 5.5 derives as the way out of the saddle point. Then the
+same measures for the stored joint models of Section 5.7 (every joint seed), whose
 encoder and decoder were trained with the GP dynamics (read on the same test observations).
 
 Table 5.2 (CartPole) inverts the thesis's ordering at the book's budget: the AE reconstructs worse
@@ -57,6 +60,9 @@ def settings(budget) -> list[tuple[str, str, str, dict]]:
              {"width": 32, "batch_size": 64, "epochs": 2 * E}),
             (PENDULUM, "AE", "rollouts of 75 steps (the thesis's), batch 64, 2x the epochs",
              {"length": 75, "batch_size": 64, "epochs": 2 * E}),
+            (PENDULUM, "AE", "5x the epochs", {"epochs": 5 * E}),
+            (PENDULUM, "AE", "motion term (lambda 20), 5x the epochs", {"motion": 20.0, "epochs": 5 * E}),
+            (PENDULUM, "AE", "motion term (lambda 100), 5x the epochs", {"motion": 100.0, "epochs": 5 * E}),
             (CARTPOLE, "AE", "3x the epochs", {"epochs": 3 * E}),
             (CARTPOLE, "VAE", "3x the epochs", {"epochs": 3 * E})]
 
@@ -87,7 +93,8 @@ def measure(budget) -> list[dict]:
         rows.append(row(env, name, epoch, seen, found, baseline[env]))
         print(rows[-1]["quantity"], f"{rows[-1]['value']:.3f}", rows[-1]["note"], flush=True)
 
-    for env, variant in ((PENDULUM, "AE"), (PENDULUM, "VAE"), (CARTPOLE, "AE"), (CARTPOLE, "VAE")):
+    for env, variant in ((PENDULUM, "AE"), (PENDULUM, "VAE"), (PENDULUM, "AE + motion term"), (CARTPOLE, "AE"),
+                         (CARTPOLE, "VAE")):
         stored = autoencoder_recipe(env, variant, budget, budget.ae_seeds[0])
         c = stored.config
         record(env, f"{variant} of the book (width {c['width']}, batch {c['batch_size']}, {c['epochs']} epochs)",
@@ -109,7 +116,7 @@ def measure(budget) -> list[dict]:
             weights = path.with_name(f"{path.stem}-epoch-{epoch}.pt")
             torch.manual_seed(run["seed"])                           # as trained_models.train does
             model = Autoencoder(run["latent_dim"], variational=run["variational"], beta=run["beta"],
-                                width=run["width"])
+                                width=run["width"], motion=run.get("motion", 0.0))
             if not weights.exists():
                 train_autoencoder(model, train_obs, val_obs, epochs=epoch, batch_size=run["batch_size"],
                                   lr=run["lr"], seed=run["seed"], checkpoint=path, device=device, progress=False)

@@ -11,6 +11,14 @@ Per observation o (6 x 64 x 64 values in [0, 1]) and latent size J:
 
 Losses are sums over pixels (and latent dimensions) per observation, averaged over a batch.
 
+Beyond the thesis, an optional **motion term** (``motion`` = lambda > 0): the squared error of the
+frame difference, lambda * ||(x_t - x_{t-1}) - (i_t - i_{t-1})||^2 with x = dec(z) the reconstructed
+frames, added to the loss. It still reads one observation at a time (no dynamics), and it is the
+remedy chapter 5.5 derives for the saddle point at which the thesis's loss leaves the velocity out
+of the latents: at a decoder that draws both frames alike, its gradient towards a latent that moves
+the frames apart is that of the reconstruction times (1 + 2 lambda) (the pixels that differ between
+the frames carry little of the BCE).
+
 ``train_autoencoder`` runs Adam over shuffled minibatches, evaluates the validation loss after
 every epoch (with a fixed noise sample so epochs compare fairly), keeps the best epoch's weights
 (model selection on validation data, Section 5.5), shows a progress bar, and writes a checkpoint
@@ -46,6 +54,16 @@ def gaussian_kl(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     return -0.5 * (1 + logvar - mean ** 2 - logvar.exp()).sum(-1)
 
 
+def frame_difference(x: torch.Tensor) -> torch.Tensor:
+    """i_t - i_{t-1} of two-frame observations: (B, 6, H, W) -> (B, 3, H, W)."""
+    return x[:, :3] - x[:, 3:]
+
+
+def motion_error(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Squared error of the reconstructed frame difference summed over pixels: (B, ...) -> (B,)."""
+    return (frame_difference(torch.sigmoid(logits)) - frame_difference(target)).pow(2).flatten(1).sum(-1)
+
+
 def bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Binary cross-entropy of Eq. (3.2.5) summed over pixels: (B, ...) -> (B,).
 
@@ -62,27 +80,34 @@ class Autoencoder(nn.Module):
         variational: False for the AE (deterministic encoder, z = mu).
         beta: weight of the KL term (Eq. 3.2.18); ignored for the AE.
         width: channel scale of the networks (32 = the thesis's).
+        motion: weight lambda of the motion term (module docstring); 0 = the thesis's loss.
     """
 
-    def __init__(self, latent_dim: int, variational: bool = True, beta: float = 1.0, width: int = 32):
+    def __init__(self, latent_dim: int, variational: bool = True, beta: float = 1.0, width: int = 32,
+                 motion: float = 0.0):
         super().__init__()
         if not (np.isfinite(beta) and beta >= 0):
             raise ValueError(f"beta must be a finite number >= 0 (1 = VAE), got {beta!r}")
-        self.variational, self.beta = bool(variational), float(beta)
+        if not (np.isfinite(motion) and motion >= 0):
+            raise ValueError(f"motion must be a finite number >= 0 (0 = the thesis's loss), got {motion!r}")
+        self.variational, self.beta, self.motion = bool(variational), float(beta), float(motion)
         self.encoder = Encoder(latent_dim, probabilistic=self.variational, width=width)
         self.decoder = Decoder(latent_dim, width=width)
 
     @property
     def settings(self) -> dict:
         """What defines the network and its objective (a checkpoint must match it)."""
-        return {"name": self.name, "variational": self.variational, "beta": self.beta,
-                "latent_dim": self.encoder.latent_dim, "width": self.encoder.width}
+        out = {"name": self.name, "variational": self.variational, "beta": self.beta,
+               "latent_dim": self.encoder.latent_dim, "width": self.encoder.width}
+        return {**out, "motion": self.motion} if self.motion else out
 
     @property
     def name(self) -> str:
         if not self.variational:
-            return "AE"
-        return "VAE" if self.beta == 1.0 else f"beta-VAE, beta={self.beta:g}"
+            name = "AE"
+        else:
+            name = "VAE" if self.beta == 1.0 else f"beta-VAE, beta={self.beta:g}"
+        return f"{name} + motion term" if self.motion else name
 
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
         """The latent state of each observation: the encoder's mean (B, J)."""
@@ -94,7 +119,8 @@ class Autoencoder(nn.Module):
         return self.decoder(self.encode(obs))
 
     def losses(self, obs: torch.Tensor, generator=None) -> dict[str, torch.Tensor]:
-        """Per-observation terms (B,): ``reconstruction`` (BCE), ``kl`` and ``loss``."""
+        """Per-observation terms (B,): ``reconstruction`` (BCE), ``kl``, ``motion`` (the motion
+        term's squared error, before its weight) and ``loss``."""
         obs = check_observations(obs)
         if self.variational:
             mean, logvar = self.encoder(obs)
@@ -103,9 +129,14 @@ class Autoencoder(nn.Module):
         else:
             z = self.encoder(obs)
             kl = obs.new_zeros(len(obs))
-        rec = bce(self.decoder.logits(z), obs)
+        logits = self.decoder.logits(z)
+        rec = bce(logits, obs)
         beta = self.beta if self.variational else 0.0
-        return {"reconstruction": rec, "kl": kl, "loss": rec + beta * kl}
+        loss = rec + beta * kl
+        motion = motion_error(logits, obs) if self.motion else obs.new_zeros(len(obs))
+        if self.motion:
+            loss = loss + self.motion * motion
+        return {"reconstruction": rec, "kl": kl, "motion": motion, "loss": loss}
 
 
 def in_batches(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
@@ -131,7 +162,7 @@ def evaluate_loss(model: Autoencoder, obs, batch_size: int = 256, seed: int = 0)
     model.eval()
     obs = as_observations(obs, "obs")
     g = torch.Generator().manual_seed(seed)
-    sums = {"loss": 0.0, "reconstruction": 0.0, "kl": 0.0}
+    sums = {"loss": 0.0, "reconstruction": 0.0, "kl": 0.0, "motion": 0.0}
     with torch.no_grad():
         for i in range(0, len(obs), batch_size):
             for k, v in model.losses(obs[i:i + batch_size], g).items():

@@ -51,6 +51,7 @@ class Budget:
     ae_batch_size: int
     ae_width: int                # channel scale of the networks of Fig. 5.3 (32 = the thesis's)
     ae_seeds: tuple[int, ...]    # seeds per variant of Tables 5.1 / 5.2
+    ae_motion_epochs: int        # epochs of the autoencoders with the motion term (beyond the thesis)
     # Joint latent GP training (Section 5.7.2)
     joint_sequences: int
     joint_transitions: int       # transitions per sequence
@@ -89,7 +90,7 @@ BUDGETS: dict[str, Budget] = {
         nn_regression_epochs=60, nn_ae_rollouts=6, nn_ae_epochs=2,
         train_rollouts=8, val_rollouts=4, test_rollouts=4, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=20,
-        ae_epochs=2, ae_batch_size=16, ae_width=4, ae_seeds=(0,),
+        ae_epochs=2, ae_batch_size=16, ae_width=4, ae_seeds=(0,), ae_motion_epochs=2,
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
         joint_batch_size=64, joint_seeds=(0,),
         cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
@@ -103,7 +104,7 @@ BUDGETS: dict[str, Budget] = {
         nn_regression_epochs=300, nn_ae_rollouts=30, nn_ae_epochs=50,
         train_rollouts=100, val_rollouts=20, test_rollouts=20, rollout_length=30,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=300,
-        ae_epochs=20, ae_batch_size=16, ae_width=8, ae_seeds=(1, 2),
+        ae_epochs=20, ae_batch_size=16, ae_width=8, ae_seeds=(1, 2), ae_motion_epochs=300,
         # joint_epochs: with 150, chapter 5.7's Fig. 5.20 headline (the joint model's 10-step error
         # below the separate model's 1-step error) failed for seed 1; with 250 it holds for both.
         joint_sequences=100, joint_transitions=30, joint_epochs=250, gp_evidence=1000,
@@ -120,6 +121,7 @@ BUDGETS: dict[str, Budget] = {
         train_rollouts=100, val_rollouts=50, test_rollouts=50, rollout_length=75,
         dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=500,
         ae_epochs=2000, ae_batch_size=1024, ae_width=32, ae_seeds=(1, 2, 3),
+        ae_motion_epochs=2000,
         joint_sequences=500, joint_transitions=30, joint_epochs=3000, gp_evidence=2000,
         joint_batch_size=512, joint_seeds=(1, 2, 3, 4, 5, 6, 7, 8),
         cem_horizon=20, cem_iterations=10, cem_candidates=10000, cem_elites=100,

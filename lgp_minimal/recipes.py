@@ -33,7 +33,7 @@ from .data import DATA_VERSION, Rollouts, collect_rollouts
 from .latent_training import ACTION_REPEAT, JointConfig
 from .planning import CEMConfig
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
-from .representation import LATENT_DIMS, VARIANTS, RepresentationData
+from .representation import LATENT_DIMS, MOTION_VARIANTS, VARIANTS, RepresentationData
 
 MODEL_VERSION = 1            # bump when the training code changes the weights a recipe produces
 STORED_BUDGET = "cpu"        # the budget whose models ship in the store
@@ -41,7 +41,8 @@ PENDULUM, CARTPOLE = "lgp/Pendulum-v0", "lgp/CartPole-v0"
 ENVS = (PENDULUM, CARTPOLE)
 JOINT_AUTOENCODER = {PENDULUM: "AE", CARTPOLE: "VAE"}     # Section 5.7.1's choice, also the warm start
 BOOK_PREDICTION = 1.0        # the weight of the one-step prediction term in the book's joint model
-SNAPSHOT_VARIANTS = ("AE", "VAE")    # Figs. 5.4 / 5.5: their latent spaces during training (Pendulum)
+SNAPSHOT_VARIANTS = ("AE", "VAE", "AE + motion term")    # Figs. 5.4 / 5.5: latent spaces during training
+MOTION_WEIGHT = 20.0                 # lambda of the motion term (experiments/autoencoder_training.py)
 PIXEL_NOISE = 0.01                   # Section 5.2
 PHYSICAL_DATA_SEED = 2000            # the random rollouts every chapter fits its physical-state GP on
 GP_FIT = {"lr": 0.1, "outputscale_prior": list(OUTPUTSCALE_PRIOR),      # Section 5.6's fit
@@ -149,12 +150,14 @@ def _check_env(env_id: str):
 def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> Recipe:
     """A row of Table 5.1 / 5.2: ``variant`` (a key of ``representation.VARIANTS``) trained with Adam
     (lr 1e-3) on the rollouts of :func:`representation_spec`, model selection on validation loss.
-    The Pendulum AE and VAE of the first seed keep snapshots of their encoder (Figs. 5.4, 5.5)."""
+    A key of ``representation.MOTION_VARIANTS`` adds the motion term (weight ``MOTION_WEIGHT``) and
+    trains for ``budget.ae_motion_epochs``. The Pendulum AE and VAE of the first seed keep snapshots
+    of their encoder (Figs. 5.4, 5.5), and so does the AE with the motion term."""
     _check_env(env_id)
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
-    variational, beta = VARIANTS[variant]
-    E = budget.ae_epochs
+    if variant not in VARIANTS and variant not in MOTION_VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS) + list(MOTION_VARIANTS)}")
+    variational, beta = {**VARIANTS, **MOTION_VARIANTS}[variant]
+    E = budget.ae_motion_epochs if variant in MOTION_VARIANTS else budget.ae_epochs
     snapshots = []
     if env_id == PENDULUM and variant in SNAPSHOT_VARIANTS and seed == budget.ae_seeds[0]:
         snapshots = sorted({max(1, E // 10), max(1, E // 3), E})
@@ -162,6 +165,8 @@ def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> 
               "latent_dim": LATENT_DIMS[env_id], "width": budget.ae_width, "epochs": E,
               "batch_size": budget.ae_batch_size, "lr": 1e-3, "seed": seed,
               "snapshot_epochs": snapshots, "data": representation_spec(env_id, budget)}
+    if variant in MOTION_VARIANTS:                  # absent otherwise: the thesis's recipes keep their keys
+        config["motion"] = MOTION_WEIGHT
     return Recipe(f"{_env_name(env_id)} {variant}, seed {seed}", "autoencoder", config)
 
 
@@ -262,12 +267,13 @@ def reward_recipe(joint: Recipe, seed: int = 0) -> Recipe:
 
 def book_recipes(budget: Budget) -> list[Recipe]:
     """Every trained model the chapters request at ``budget``: the 2 x 6 x seeds autoencoders of
-    chapter 5.5 (Tables 5.1, 5.2); the joint models of chapter 5.7 (the thesis's objective for the
+    chapter 5.5 (Tables 5.1, 5.2) and its Pendulum AE with the motion term; the joint models of chapter 5.7 (the thesis's objective for the
     first seed, the book's for every seed on Pendulum, the first seed on CartPole), which chapters
     5.8 and 5.9 reuse, with their GP refit (Pendulum) and the latent agents' reward models (every
     Pendulum seed, the first on CartPole); the separate models of 5.7; and the GPs on
     physical states of 4.7, 5.7, 5.8 and 5.9."""
     out = [autoencoder_recipe(env, v, budget, s) for env in ENVS for v in VARIANTS for s in budget.ae_seeds]
+    out += [autoencoder_recipe(PENDULUM, v, budget, s) for v in MOTION_VARIANTS for s in budget.ae_seeds]
     first = budget.joint_seeds[0]
     out.append(joint_recipe(PENDULUM, budget, first, prediction=0.0))
     out += [joint_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]

@@ -22,6 +22,8 @@ LATENT_DIMS = {"lgp/Pendulum-v0": 3, "lgp/CartPole-v0": 5}     # Section 5.5
 # name -> (variational, beta), in the order of Tables 5.1 and 5.2
 VARIANTS = {"VAE": (True, 1.0), "beta-VAE, beta=10": (True, 10.0), "beta-VAE, beta=100": (True, 100.0),
             "beta-VAE, beta=0.1": (True, 0.1), "beta-VAE, beta=0": (True, 0.0), "AE": (False, 0.0)}
+# Beyond the thesis: the AE with the motion term (``autoencoders``, chapter 5.5)
+MOTION_VARIANTS = {"AE + motion term": (False, 0.0)}
 # Thesis Tables 5.1 / 5.2: (reconstruction error, regression error), mean +- std
 THESIS_TABLES = {
     "lgp/Pendulum-v0": {"VAE": ((22.43, 0.06), (0.54, 0.13)), "beta-VAE, beta=10": ((26.59, 0.32), (0.62, 0.10)),

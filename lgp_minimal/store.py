@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from .checkpoint import read_torch_file
-from .files import atomic_write, env_path, file_sha256
+from .files import atomic_write, env_path, exclusive, file_sha256
 
 STORE_ENV_VAR = "LGP_STORE"
 FORMAT = 1                         # of the stored files; bump when their layout changes
@@ -89,12 +89,19 @@ def save(payload: dict, entry: dict, folder: Path | None = None) -> dict:
     torch.save({**payload, "format": FORMAT}, buffer)
     path = atomic_write(folder / entry["file"], buffer.getvalue())
     entry = {**entry, "key": key, "sha256": file_sha256(path), "bytes": path.stat().st_size}
-    manifest = read_manifest(folder)
-    manifest["models"] = {k: v for k, v in manifest["models"].items()
-                          if k != key and v["file"] != entry["file"]}
-    manifest["models"][key] = entry
-    write_manifest(manifest, folder)
+    with manifest_lock(folder):
+        manifest = read_manifest(folder)
+        manifest["models"] = {k: v for k, v in manifest["models"].items()
+                              if k != key and v["file"] != entry["file"]}
+        manifest["models"][key] = entry
+        write_manifest(manifest, folder)
     return entry
+
+
+def manifest_lock(folder: Path | None = None):
+    """Hold for a read-change-write of the manifest, so that two ``models`` runs training at once
+    (one model each) cannot drop each other's entries."""
+    return exclusive((folder or store_dir()) / ".manifest.lock")
 
 
 def load(key: str, folder: Path | None = None) -> tuple[dict, dict] | None:

@@ -152,7 +152,8 @@ def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool =
     if recipe.kind == "autoencoder":
         data = RepresentationData(*rollouts(c["data"], progress))
         torch.manual_seed(c["seed"])
-        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"])
+        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
+                            motion=c.get("motion", 0.0))
         history = train_autoencoder(
             model, data.observations("train"), data.observations("val"), epochs=c["epochs"],
             batch_size=c["batch_size"], lr=c["lr"], seed=c["seed"],
@@ -231,7 +232,8 @@ def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = Tr
     """The model and history of a stored payload (the inverse of :func:`to_payload`)."""
     c, state = recipe.config, payload["state"]
     if recipe.kind == "autoencoder":
-        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"])
+        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
+                            motion=c.get("motion", 0.0))
         model.load_state_dict(state)
     elif recipe.kind == "joint":
         gp = _gp_from_state({}, state, "gp_dynamics.")
@@ -361,14 +363,15 @@ def rebuild_store(budget: Budget, names: list[str] | None = None, device=None,
             verdict = {None: "new", True: "identical to the stored file", False: "differs from the stored file"}
             print(f"{recipe.name}: {seconds / 60:.1f} min, {verdict[same]}", flush=True)
     compared = [same for _, _, same in done if same is not None]
-    manifest = store.read_manifest()
     replaced = (f"{sum(compared)} of the {len(compared)} that replaced a stored file identical to it "
                 "bit for bit") if compared else "all new"
-    manifest["notes"].append(
-        f"{time.strftime('%Y-%m-%d')}: {len(done)} model(s) trained from scratch by `python -m "
-        f"lgp_minimal models --budget {budget.name}` ({code_version()}) on {machine()}, device "
-        f"{device_name}: {replaced} ({', '.join(r.name for r, _, _ in done)})")
-    store.write_manifest(manifest)
+    with store.manifest_lock():
+        manifest = store.read_manifest()
+        manifest["notes"].append(
+            f"{time.strftime('%Y-%m-%d')}: {len(done)} model(s) trained from scratch by `python -m "
+            f"lgp_minimal models --budget {budget.name}` ({code_version()}) on {machine()}, device "
+            f"{device_name}: {replaced} ({', '.join(r.name for r, _, _ in done)})")
+        store.write_manifest(manifest)
     return done
 
 

@@ -128,6 +128,46 @@ def test_beta_weights_the_kl_and_the_ae_is_deterministic():
     assert float(ae.losses(obs)["kl"].abs().sum()) == 0.0 and ae.name == "AE"
 
 
+def test_motion_term_is_the_squared_error_of_the_frame_difference():
+    """loss = BCE + beta KL + lambda ||(x_t - x_{t-1}) - (i_t - i_{t-1})||^2, computed by hand in
+    numpy from the decoder's output; lambda = 0 is the thesis's loss, name and settings unchanged."""
+    obs = torch.rand(3, 6, 64, 64)
+    for variational in (False, True):
+        torch.manual_seed(0)
+        plain = Autoencoder(3, variational=variational, width=4)
+        torch.manual_seed(0)
+        moving = Autoencoder(3, variational=variational, width=4, motion=20.0)
+        a = plain.losses(obs, torch.Generator().manual_seed(0))
+        b = moving.losses(obs, torch.Generator().manual_seed(0))
+        torch.testing.assert_close(a["reconstruction"], b["reconstruction"])
+        x = moving.decoder(moving.encode(obs) if not variational else
+                           reparametrize(*moving.encoder(obs), torch.Generator().manual_seed(0)))
+        x, o = x.detach().numpy().astype(np.float64), obs.numpy().astype(np.float64)
+        hand = (((x[:, :3] - x[:, 3:]) - (o[:, :3] - o[:, 3:])) ** 2).reshape(3, -1).sum(1)
+        np.testing.assert_allclose(b["motion"].detach().numpy(), hand, rtol=1e-4)
+        torch.testing.assert_close(b["loss"], a["loss"] + 20.0 * b["motion"])
+        assert float(a["motion"].abs().sum()) == 0.0
+        assert moving.name == plain.name + " + motion term"
+        assert moving.settings == {**plain.settings, "name": moving.name, "motion": 20.0}
+        assert "motion" not in plain.settings
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="motion must be a finite number >= 0"):
+            Autoencoder(3, motion=bad)
+
+
+def test_motion_term_recipes_keep_the_thesis_recipes_keys():
+    from lgp_minimal.budget import get_budget
+    from lgp_minimal.recipes import MOTION_WEIGHT, PENDULUM, autoencoder_recipe
+    budget = get_budget("cpu")
+    plain = autoencoder_recipe(PENDULUM, "AE", budget, 1)
+    moving = autoencoder_recipe(PENDULUM, "AE + motion term", budget, 1)
+    assert "motion" not in plain.config and moving.config["motion"] == MOTION_WEIGHT
+    assert moving.config["epochs"] == budget.ae_motion_epochs and moving.key != plain.key
+    assert plain.key == "54a574b39d1ce5a8"                # the stored model's, from before the term
+    with pytest.raises(ValueError, match="unknown variant"):
+        autoencoder_recipe(PENDULUM, "AE + motion", budget, 1)
+
+
 def test_gradients_reach_encoder_and_decoder():
     m = Autoencoder(3, width=4)
     m.losses(torch.rand(2, 6, 64, 64))["loss"].mean().backward()

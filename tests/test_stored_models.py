@@ -3,7 +3,8 @@ evaluation, checked in every test run: the chapters check them at `cpu`, where t
 to train; here the stored models are loaded and evaluated on the data the chapters use.
 
 - Table 5.1 (Pendulum): what the chapter's check asserts at `cpu`, and the part of the thesis's
-  ordering the stored models reproduce, from their SVR regression and reconstruction errors;
+  ordering the stored models reproduce, from their SVR regression and reconstruction errors; the
+  AE with the motion term holds the velocity (every stored seed);
 - Fig. 5.20: the joint model beats the separate one over the first 10 steps, and the headline (its
   10-step image error below the separate model's 1-step error) holds for every stored seed; the GP
   refit lowers the 10-step error;
@@ -18,7 +19,7 @@ from lgp_minimal.data import collect_rollouts
 from lgp_minimal.latent_training import latent_multistep_errors
 from lgp_minimal.recipes import (CARTPOLE, PENDULUM, autoencoder_recipe, joint_data, joint_recipe,
                                  physical_gp_recipe, refit_recipe, representation_data, separate_recipe)
-from lgp_minimal.representation import VARIANTS, evaluate_variant
+from lgp_minimal.representation import MOTION_VARIANTS, VARIANTS, autoencoder_contents, evaluate_variant
 from lgp_minimal.trained_models import get_model
 
 BUDGET = get_budget("cpu")
@@ -65,6 +66,25 @@ def test_table_5_1_what_the_stored_models_reproduce(table_5_1):
     assert min(rec, key=rec.get) == "AE", rec
     assert abs(rec["AE"] / 22.00 - 1) < 0.1, rec["AE"]
     assert max(angle, key=angle.get) == "beta-VAE, beta=100", angle
+
+
+def test_table_5_1_the_motion_term_puts_the_velocity_into_the_latents(table_5_1):
+    """Chapter 5.5's row beyond the thesis, for every stored seed: the velocity read-out RMSE within
+    1 rad/s (the velocity's spread is about 4), the regression error within the thesis's VAE's
+    (Table 5.1: 0.54; its AE: 0.29), the previous frame drawn where it was (below half the error of
+    drawing it at the current angle), and the velocity read better than by the plain AE."""
+    data, _ = table_5_1
+    velocity_spread = float(data.states("test")[:, -1].std())
+    for name in MOTION_VARIANTS:
+        for seed in BUDGET.ae_seeds:
+            model = stored(autoencoder_recipe(PENDULUM, name, BUDGET, seed))
+            found = autoencoder_contents(model, data)
+            plain = autoencoder_contents(stored(autoencoder_recipe(PENDULUM, "AE", BUDGET, seed)), data)
+            regression = evaluate_variant(model, data)["regression"]
+            assert found["readout"][-1] * velocity_spread < 1.0, (seed, found["readout"])
+            assert regression < 0.54, (seed, regression)
+            assert found["previous"] < 0.5 * found["motion"], (seed, found)
+            assert found["readout"][-1] < plain["readout"][-1], (seed, found["readout"], plain["readout"])
 
 
 def test_fig_5_20_the_joint_model_beats_the_separate_one_for_every_stored_seed():
