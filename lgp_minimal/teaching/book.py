@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
 from ..results import RESULTS_ENV_VAR, load_results, verdict
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
+from .kernels import ipc_kernel_manager, shut_down
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
@@ -138,7 +140,9 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
     env["IPYTHONDIR"] = str(_sharp_figures_profile(out_dir.parent / "ipython"))
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+    sockets = tempfile.TemporaryDirectory(prefix="lgp-kernel-")     # the kernel's Unix sockets
+    km = ipc_kernel_manager(Path(sockets.name))
+    client = NotebookClient(nb, km=km, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}},
                             on_cell_start=on_start, on_cell_executed=on_done)
     t0 = time.perf_counter()
@@ -154,6 +158,8 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
         error = f"cell {current['index']}: {type(exc).__name__}: {exc}"
     finally:
         bar.close()
+        shut_down(km)
+        sockets.cleanup()
     if kernel_was_signalled(client):
         # the build stops, and this half-run chapter is not written where the site would publish it
         raise KeyboardInterrupt

@@ -50,6 +50,7 @@ import nbformat
 from ..files import atomic_write
 from .exercise_generation import CELL_KEY
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
+from .kernels import ipc_kernel_manager, shut_down
 from .sandbox import isolation, kernel_prefix
 
 CHECK_TAG = "check"
@@ -164,22 +165,12 @@ def guarded(nb: nbformat.NotebookNode, imports: str, token: str) -> nbformat.Not
 def _kernel_manager(folder: Path, hide: list[Path]):
     """A kernel manager whose kernel starts inside ``sandbox.kernel_prefix`` and talks to the
     grader over Unix sockets in ``folder`` (there is no network inside the sandbox)."""
-    from jupyter_client import AsyncKernelManager
-
-    prefix = kernel_prefix(folder, hide)
-
-    class SandboxedKernelManager(AsyncKernelManager):
-        def format_kernel_cmd(self, extra_arguments=None):
-            return prefix + super().format_kernel_cmd(extra_arguments)
-
-    return SandboxedKernelManager(kernel_name="python3", transport="ipc", ip=str(folder / "kernel"),
-                                  connection_file=str(folder / "kernel.json"))
+    return ipc_kernel_manager(folder, kernel_prefix(folder, hide))
 
 
 def _run(nb: nbformat.NotebookNode, folder: Path, cwd: Path, timeout: int, hide: list[Path]) -> nbformat.NotebookNode:
     """Execute ``nb`` in a sandboxed kernel working in ``cwd`` with everything it may write in
     ``folder``; every process it started is ended before this returns."""
-    from jupyter_core.utils import run_sync
     from nbclient import NotebookClient
 
     from ..budget import BUDGET_ENV_VAR
@@ -206,11 +197,7 @@ def _run(nb: nbformat.NotebookNode, folder: Path, cwd: Path, timeout: int, hide:
     except Exception as exc:                          # the kernel died: the remaining checks score 0
         nb.metadata["grading_error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}"
     finally:
-        try:
-            if km.has_kernel:
-                run_sync(km.shutdown_kernel)(now=True)
-        except RuntimeError:
-            pass
+        shut_down(km)
         if group.get("pgid"):                         # what the notebook started in the kernel's group
             try:
                 os.killpg(group["pgid"], signal.SIGKILL)
