@@ -267,7 +267,8 @@ def reward_recipe(joint: Recipe, seed: int = 0) -> Recipe:
 
 def book_recipes(budget: Budget) -> list[Recipe]:
     """Every trained model the chapters request at ``budget``: the 2 x 6 x seeds autoencoders of
-    chapter 5.5 (Tables 5.1, 5.2) and its Pendulum AE with the motion term; the joint models of chapter 5.7 (the thesis's objective for the
+    chapter 5.5 (Tables 5.1, 5.2) and its Pendulum AE with the motion term; the joint models of
+    chapter 5.7 (the thesis's objective for the
     first seed, the book's for every seed on Pendulum, the first seed on CartPole), which chapters
     5.8 and 5.9 reuse, with their GP refit (Pendulum) and the latent agents' reward models (every
     Pendulum seed, the first on CartPole); the separate models of 5.7; and the GPs on
