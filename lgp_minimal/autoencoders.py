@@ -133,8 +133,9 @@ class Autoencoder(nn.Module):
         rec = bce(logits, obs)
         beta = self.beta if self.variational else 0.0
         loss = rec + beta * kl
-        motion = motion_error(logits, obs) if self.motion else obs.new_zeros(len(obs))
+        motion = obs.new_zeros(len(obs))
         if self.motion:
+            motion = motion_error(logits, obs)
             loss = loss + self.motion * motion
         return {"reconstruction": rec, "kl": kl, "motion": motion, "loss": loss}
 

@@ -138,6 +138,12 @@ def _base(recipe: Recipe, device, progress, checkpoints=None, use_store=None) ->
                      checkpoints=checkpoints).model
 
 
+def _autoencoder(c: dict) -> Autoencoder:
+    """The untrained network of an autoencoder recipe's config (the motion term only if it has one)."""
+    return Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
+                       motion=c.get("motion", 0.0))
+
+
 def _gp_dynamics(c: dict, S: int, A: int) -> GPDynamics:
     return GPDynamics(S, A, outputscale_prior=tuple(c["outputscale_prior"]),
                       lengthscale_prior=tuple(c["lengthscale_prior"]), snr_penalty=c["snr_penalty"],
@@ -152,8 +158,7 @@ def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool =
     if recipe.kind == "autoencoder":
         data = RepresentationData(*rollouts(c["data"], progress))
         torch.manual_seed(c["seed"])
-        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
-                            motion=c.get("motion", 0.0))
+        model = _autoencoder(c)
         history = train_autoencoder(
             model, data.observations("train"), data.observations("val"), epochs=c["epochs"],
             batch_size=c["batch_size"], lr=c["lr"], seed=c["seed"],
@@ -232,8 +237,7 @@ def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = Tr
     """The model and history of a stored payload (the inverse of :func:`to_payload`)."""
     c, state = recipe.config, payload["state"]
     if recipe.kind == "autoencoder":
-        model = Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
-                            motion=c.get("motion", 0.0))
+        model = _autoencoder(c)
         model.load_state_dict(state)
     elif recipe.kind == "joint":
         gp = _gp_from_state({}, state, "gp_dynamics.")
