@@ -10,14 +10,26 @@ from the start on) for
 4. the same latent model with on-policy data (Chapter 6): plan and act, add the episode's encoded
    transitions to the GP's evidence, refit the GP's hyperparameters (the networks stay fixed),
    for ``on_policy_rounds`` rounds;
+5. the levers that might put the velocities into the latent state, one joint model each, trained
+   like the first (same seed, warm start, prediction term, evidence and gradient steps) with one
+   change (``LEVERS``), each with its own reward MLP, from random data and after the on-policy
+   rounds:
+   - "motion term": the motion term of chapter 5.5 (lambda = ``MOTION_WEIGHT``) added to the
+     reconstruction of the joint objective, the remedy that put the velocity into the Pendulum AE;
+   - "500 sequences": the thesis's 500 training sequences instead of ``joint_sequences``, for a
+     fifth of the epochs (the same number of gradient steps; its validation and test sequences
+     are drawn anew with the larger set);
 
-and what the latent state holds: Section 5.3's read-out (``LatentAgent.readout``: one RBF
+and what each latent state holds: Section 5.3's read-out (``LatentAgent.readout``: one RBF
 support-vector regressor per physical state dimension, fitted on the training encodings, tested on
 the test sequences), as the RMSE relative to each dimension's spread (0: read off exactly; 1: no
 better than its mean). It
 writes everything to ``experiments/results/cartpole_balance.json``, which chapter 5.8 renders.
 
     LGP_BUDGET=cpu python experiments/cartpole_balance.py [--results-dir DIR]
+
+The levers' joint models train on first use (about 30 min each at ``cpu`` on 2 cores, resumable
+from their checkpoints in the cache) and are then read from the cache.
 """
 from __future__ import annotations
 
@@ -32,7 +44,7 @@ from lgp_minimal import get_device
 from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent
 from lgp_minimal.control import mpc_episode, on_policy_mpc
 from lgp_minimal.latent_training import ACTION_REPEAT
-from lgp_minimal.recipes import cem_config, joint_recipe, physical_gp_recipe
+from lgp_minimal.recipes import MOTION_WEIGHT, Recipe, cem_config, joint_recipe, physical_gp_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
@@ -40,6 +52,19 @@ from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
 CARTPOLE = "lgp/CartPole-v0"
 REPEAT = ACTION_REPEAT[CARTPOLE]
 STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
+THESIS_SEQUENCES = 500                               # the thesis's training sequences (Section 5.7.2)
+
+
+def lever_recipes(budget) -> dict[str, Recipe]:
+    """The joint models of the levers: the first joint recipe with one change each."""
+    base = joint_recipe(CARTPOLE, budget, budget.joint_seeds[0])
+    data = base.config["data"]
+    scale = THESIS_SEQUENCES / data["split"][0]
+    more = {**data, "split": [THESIS_SEQUENCES, *data["split"][1:]]}
+    changes = {"motion term": {"motion": MOTION_WEIGHT},
+               f"{THESIS_SEQUENCES} sequences": {"data": more, "epochs": max(1, round(base.config["epochs"] / scale))}}
+    return {lever: Recipe(f"{base.name}, {lever}", "joint", {**base.config, **change}, base.init_from)
+            for lever, change in changes.items()}
 
 
 def steps_up(run: dict) -> int:
@@ -61,22 +86,33 @@ def measure(budget) -> list[dict]:
     runs = {"CEM on the simulator": episode(TrueDynamics(env, action_repeat=REPEAT), step_reward)}
     physical = get_model(physical_gp_recipe(CARTPOLE, budget, REPEAT), progress=False).model
     runs["physical GP, random data"] = episode(physical, step_reward)
-    agent = latent_agent(joint_recipe(CARTPOLE, budget, budget.joint_seeds[0]), device=device)
-    runs["latent GP (joint), random data"] = episode(agent.model, agent.reward)
-    rounds = on_policy_mpc(env, copy.deepcopy(agent.model), agent.reward, rounds=budget.on_policy_rounds, steps=T,
-                           config=config, refit_iterations=max(1, budget.dynamics_iterations // 3), seed=1,
-                           **mpc)
-    for k, run in enumerate(rounds):
-        runs[f"latent GP, on-policy round {k + 1} (evidence {run['evidence']})"] = run
-    rows = [{"quantity": f"{name}: steps with the pole up (of {T})", "value": steps_up(run),
-             "note": f"return {run['return']:.1f} of at most {REPEAT * T}"} for name, run in runs.items()]
-    for row in rows:
-        print(row["quantity"], row["value"], row["note"], flush=True)
+    rows = []
 
-    relative = agent.readout()
-    rows += [{"quantity": f"latent state: relative read-out RMSE of {name}", "value": float(v),
-              "note": "SVR read-out (Section 5.3), test RMSE / std"} for name, v in zip(STATE_NAMES, relative)]
-    print("relative read-out RMSE: " + ", ".join(f"{n} {v:.2f}" for n, v in zip(STATE_NAMES, relative)))
+    def report(new_runs):
+        new = [{"quantity": f"{name}: steps with the pole up (of {T})", "value": steps_up(run),
+                "note": f"return {run['return']:.1f} of at most {REPEAT * T}"} for name, run in new_runs.items()]
+        for row in new:
+            print(row["quantity"], row["value"], row["note"], flush=True)
+        rows.extend(new)
+
+    report(runs)
+    agents = {"": joint_recipe(CARTPOLE, budget, budget.joint_seeds[0])}
+    agents.update({f", {lever}": recipe for lever, recipe in lever_recipes(budget).items()})
+    for label, recipe in agents.items():
+        agent = latent_agent(recipe, device=device)
+        runs = {f"latent GP (joint{label}), random data": episode(agent.model, agent.reward)}
+        rounds = on_policy_mpc(env, copy.deepcopy(agent.model), agent.reward, rounds=budget.on_policy_rounds,
+                               steps=T, config=config, refit_iterations=max(1, budget.dynamics_iterations // 3),
+                               seed=1, **mpc)
+        for k, run in enumerate(rounds):
+            runs[f"latent GP{label}, on-policy round {k + 1} (evidence {run['evidence']})"] = run
+        report(runs)
+        relative = agent.readout()
+        model = f"latent state{label}" if label else "latent state"
+        rows.extend({"quantity": f"{model}: relative read-out RMSE of {name}", "value": float(v),
+                     "note": "SVR read-out (Section 5.3), test RMSE / std"} for name, v in zip(STATE_NAMES, relative))
+        print(f"{model}: relative read-out RMSE " + ", ".join(f"{n} {v:.2f}" for n, v in zip(STATE_NAMES, relative)),
+              flush=True)
     return rows
 
 

@@ -59,9 +59,10 @@ def frame_difference(x: torch.Tensor) -> torch.Tensor:
     return x[:, :3] - x[:, 3:]
 
 
-def motion_error(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Squared error of the reconstructed frame difference summed over pixels: (B, ...) -> (B,)."""
-    return (frame_difference(torch.sigmoid(logits)) - frame_difference(target)).pow(2).flatten(1).sum(-1)
+def motion_error(recon: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Squared error of the reconstructed frame difference summed over pixels, from the decoded
+    observations (after the sigmoid): (B, 6, H, W) -> (B,)."""
+    return (frame_difference(recon) - frame_difference(target)).pow(2).flatten(1).sum(-1)
 
 
 def bce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -135,7 +136,7 @@ class Autoencoder(nn.Module):
         loss = rec + beta * kl
         motion = obs.new_zeros(len(obs))
         if self.motion:
-            motion = motion_error(logits, obs)
+            motion = motion_error(torch.sigmoid(logits), obs)
             loss = loss + self.motion * motion
         return {"reconstruction": rec, "kl": kl, "motion": motion, "loss": loss}
 

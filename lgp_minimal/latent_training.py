@@ -128,6 +128,9 @@ class JointConfig:
     prediction: weight of the one-step prediction term of ``objectives.mll_objective`` (0: the
     thesis's objective). turn_epoch: E of Eq. (5.7.1) (None: a third of ``epochs``, as the
     thesis's 1000 of 3000). lr: Adam's for the networks; gp_lr: (eta0, eta*) of Eq. (5.7.1).
+    motion: weight lambda of the motion term on the reconstruction (``objectives.mll_objective``;
+    beyond the thesis; 0: left out, and left out of :meth:`fields`, so the settings of every model
+    trained without it keep their keys).
     """
 
     epochs: int
@@ -141,6 +144,7 @@ class JointConfig:
     turn_epoch: float | None = None
     lr: float = 1e-3
     gp_lr: tuple[float, float] = GP_LR
+    motion: float = 0.0
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "evidence", "width"):
@@ -161,6 +165,12 @@ class JointConfig:
         if not (isinstance(self.prediction, (int, float)) and not isinstance(self.prediction, bool)
                 and np.isfinite(self.prediction) and self.prediction >= 0):
             raise ValueError(f"prediction must be a number >= 0, got {self.prediction!r}")
+        if not (isinstance(self.motion, (int, float)) and not isinstance(self.motion, bool)
+                and np.isfinite(self.motion) and self.motion >= 0):
+            raise ValueError(f"JointConfig.motion must be a finite number >= 0 (0: no motion term), "
+                             f"got {self.motion!r}")
+        if self.motion and self.objective != "mll":
+            raise ValueError("the motion term is part of the MLL objective; use objective='mll'")
         if not positive(self.lr):
             raise ValueError(f"JointConfig.lr must be a finite number > 0 (Adam's step size), got {self.lr!r}")
         if not (isinstance(self.gp_lr, (tuple, list)) and len(self.gp_lr) == 2 and all(positive(v) for v in self.gp_lr)):
@@ -177,6 +187,13 @@ class JointConfig:
 
     def replace(self, **changes) -> "JointConfig":
         return dataclasses.replace(self, **changes)
+
+    def fields(self) -> dict:
+        """The settings as a dict (``dataclasses.asdict``), ``motion`` only where it is on."""
+        out = dataclasses.asdict(self)
+        if not self.motion:
+            del out["motion"]
+        return out
 
 
 def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bool,
@@ -201,7 +218,7 @@ def checkpoint_settings(env_id: str, train: Rollouts, val: Rollouts, config: Joi
     """What a checkpoint of ``train_joint`` must have been written with to be resumed: the
     configuration but its epochs (a longer run continues a shorter one; the schedule's turning
     epoch must agree), the data and the warm start."""
-    return {"config": {**dataclasses.asdict(config.replace(epochs=1, turn_epoch=None)), "turn": config.turn},
+    return {"config": {**config.replace(epochs=1, turn_epoch=None).fields(), "turn": config.turn},
             "env_id": env_id, "data": rollouts_fingerprint(train, val),
             "init_from": None if init_from is None else state_fingerprint(init_from)}
 
@@ -296,7 +313,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
             if len(idx) < max(4, batch // 2) and steps > 0:
                 continue                                 # drop a small remainder batch
             i, t = idx // T, idx % T
-            extra = {"prediction": prediction} if prediction else {}
+            extra = {k: v for k, v in (("prediction", prediction), ("motion", config.motion)) if v}
             terms = fn(model, obs[i, t], acts[i, t], obs[i, t + 1], N, generator, **extra)
             opt_nets.zero_grad()
             opt_gp.zero_grad()

@@ -14,7 +14,9 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
   -(I + II + III + log prior) / T plus the signal-to-noise penalty (5.4.1) per GP. Beyond the
   thesis, ``prediction > 0`` adds a one-step prediction term (decode the GP's prediction of s_t
   and score it against o_t, see the function), which the Section 5.7 chapter needs at laptop
-  budgets to learn the velocity.
+  budgets to learn the velocity. ``motion > 0`` adds the motion term of ``autoencoders`` (chapter
+  5.5) to term I: - lambda T/B sum ||(x_t - x_{t-1}) - (i_t - i_{t-1})||^2 on the reconstruction
+  x = dec(s_t) of o_t = (i_t, i_{t-1}), the frame difference's share of the loss raised by lambda.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
   is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on
@@ -28,7 +30,7 @@ import math
 
 import torch
 
-from .autoencoders import gaussian_kl, reparametrize
+from .autoencoders import gaussian_kl, motion_error, reparametrize
 from .kernels import rbf
 from .gp import IdentityMean
 from .mll import ExactMLL
@@ -100,7 +102,7 @@ def batch_mll(gp, states, actions, next_states) -> torch.Tensor:
 
 def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
                   priors: bool = True, penalty: bool = True,
-                  prediction: float = 0.0) -> dict[str, torch.Tensor]:
+                  prediction: float = 0.0, motion: float = 0.0) -> dict[str, torch.Tensor]:
     """Eq. (4.4.15) on a batch, Eqs. (4.4.17)-(4.4.19). See the module docstring.
 
     Args:
@@ -113,6 +115,8 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
             o_t like the reconstruction, T / (B/2) sum log p(o_t | dec(E[s_t | s_{t-1}, a_{t-1}])).
             It rewards latents from which the GP *and* the decoder can tell the next image, so
             the velocity must be in them. 0 (the default) is the thesis's objective.
+        motion: weight lambda of the motion term on the reconstruction of o_t (beyond the thesis;
+            the module docstring); 0 (the default) leaves it out.
     """
     B = obs.shape[0]
     _check_batch(obs, actions, next_obs, n_total)
@@ -120,7 +124,8 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
     s_prev, _ = _encode(model.encoder, obs, generator)
     s_next, q_next = _encode(model.encoder, next_obs, generator)
     scale = n_total / B
-    rec = scale * gaussian_log_likelihood(next_obs, model.decoder(s_next)).sum()          # I
+    decoded_next = model.decoder(s_next)
+    rec = scale * gaussian_log_likelihood(next_obs, decoded_next).sum()                  # I
     ent = scale * gaussian_entropy(q_next[1]).sum() if q_next is not None else rec.new_zeros(())  # II
     mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                      # III (E,)
     log_prior, pen = _gp_terms(gp, priors, penalty)
@@ -132,9 +137,13 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
         decoded = model.decoder(mean_p.to(s_next.dtype))
         pred = n_total / (B - h) * gaussian_log_likelihood(next_obs[h:], decoded).sum()
     loss = -(rec.double() + ent.double() + mll.sum() + log_prior + prediction * pred.double()) / n_total + pen
+    mot = rec.new_zeros(())
+    if motion:
+        mot = scale * motion_error(decoded_next, next_obs).sum()
+        loss = loss + motion * mot.double() / n_total
     return {"loss": loss, "reconstruction": rec.detach(), "entropy": ent.detach(),
             "mll": mll.detach(), "mll_per_point": mll.detach() / B, "penalty": pen.detach(),
-            "prediction": pred.detach()}
+            "prediction": pred.detach(), "motion": mot.detach()}
 
 
 def gp_predictive(gp, x_train, y_train, x_test):

@@ -22,7 +22,6 @@ and the planner take small configurations (``train_autoencoder``'s arguments,
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import re
 from dataclasses import dataclass, field
@@ -198,7 +197,7 @@ def joint_recipe(env_id: str, budget: Budget, seed: int, prediction: float = BOO
     sequences of :func:`joint_spec`."""
     _check_env(env_id)
     config = {"env_id": env_id, "data": joint_spec(env_id, budget),
-              **dataclasses.asdict(joint_config(budget, seed, prediction=float(prediction)))}
+              **joint_config(budget, seed, prediction=float(prediction)).fields()}
     warm = autoencoder_recipe(env_id, JOINT_AUTOENCODER[env_id], budget, budget.ae_seeds[0])
     term = "with the prediction term" if prediction else "thesis objective"
     return Recipe(f"{_env_name(env_id)} joint model ({term}), seed {seed}", "joint", config, warm)

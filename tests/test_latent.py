@@ -150,6 +150,7 @@ def test_a_joint_checkpoint_is_refused_for_other_settings_data_or_warm_start(tin
     warm = Autoencoder(3, variational=False, width=4)
     for kwargs, what in (({"config": config.replace(seed=1)}, "config"),
                          ({"config": config.replace(prediction=1.0)}, "config"),
+                         ({"config": config.replace(motion=1.0)}, "config"),
                          ({"config": config.replace(turn_epoch=2.0)}, "config"),
                          ({"train": other_data[0]}, "data"),
                          ({"init_from": warm}, "init_from")):
@@ -182,6 +183,39 @@ def test_prediction_term_decodes_the_gp_prediction_of_the_second_half():
     torch.testing.assert_close(terms["loss"] - plain["loss"], -0.5 * hand.double() / T, rtol=1e-4, atol=1e-6)
     terms["loss"].backward()
     assert all(p.grad is not None for p in model.encoder.parameters())
+
+
+def test_motion_term_of_the_joint_objective_by_hand_and_the_keys_without_it():
+    """-lambda T/B sum ||(x_t - x_{t-1}) - (i_t - i_{t-1})||^2 of the reconstruction x = dec(s_t),
+    computed in numpy from the decoder's output; off, a joint recipe's settings (and key) are the
+    ones it had before the term existed."""
+    model, obs, actions, nxt = tiny_model(B=8)
+    T = 40
+    plain = mll_objective(model, obs, actions, nxt, n_total=T)
+    terms = mll_objective(model, obs, actions, nxt, n_total=T, motion=20.0)
+    with torch.no_grad():
+        x = model.decoder(model.encoder(nxt)).numpy().astype(np.float64)
+    o = nxt.numpy().astype(np.float64)
+    hand = T / 8 * (((x[:, :3] - x[:, 3:]) - (o[:, :3] - o[:, 3:])) ** 2).sum()
+    np.testing.assert_allclose(float(terms["motion"]), hand, rtol=1e-4)
+    assert float(plain["motion"]) == 0.0
+    torch.testing.assert_close(terms["reconstruction"], plain["reconstruction"])
+    torch.testing.assert_close(terms["loss"] - plain["loss"], torch.tensor(20.0 * hand / T, dtype=torch.float64),
+                               rtol=1e-4, atol=1e-6)
+    terms["loss"].backward()
+    assert all(p.grad is not None for p in model.decoder.parameters())
+
+    from lgp_minimal.budget import get_budget
+    from lgp_minimal.recipes import CARTPOLE, joint_recipe
+
+    config = JointConfig(epochs=1, batch_size=16, evidence=20, width=4)
+    assert "motion" not in config.fields() and config.replace(motion=5.0).fields()["motion"] == 5.0
+    assert joint_recipe(CARTPOLE, get_budget("cpu"), 1).key == "c62e372e0ce5f577"   # the stored model's
+    for bad in (-1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="JointConfig.motion must be a finite number >= 0"):
+            config.replace(motion=bad)
+    with pytest.raises(ValueError, match="motion term is part of the MLL"):
+        config.replace(objective="kl", probabilistic=True, motion=1.0)
 
 
 def test_encode_rollouts_encodes_the_observations_before_each_action(tiny_sequences):
