@@ -147,6 +147,19 @@ def load_results(results_dir: Path) -> list[dict]:
     return records
 
 
+def cached_row(cache: str | Path | None, key: str, compute) -> dict:
+    """A record row kept in the folder ``cache`` as ``<key>.json``: read if it is there, else
+    ``compute()`` and written (``cache`` None: always computed). For studies whose rows each cost
+    minutes, so that an interrupted run computes only the rows it lacks."""
+    path = None if cache is None else Path(cache) / f"{key}.json"
+    if path is not None and path.is_file():
+        return json.loads(path.read_text())
+    row = compute()
+    if path is not None:
+        atomic_write(path, json.dumps(row).encode())
+    return row
+
+
 def load_record(name: str, results_dir: Path | None = None) -> dict | None:
     """The record ``<results_dir>/<name>.json`` (default: ``EXPERIMENTS_DIR``), or None if it
     does not exist; DamagedRecordError if it is damaged."""

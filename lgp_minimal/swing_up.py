@@ -17,7 +17,6 @@ otherwise computes them itself with the same function; it runs one episode live.
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import gymnasium
@@ -30,9 +29,9 @@ from .agents import LatentAgent, hold_angle, latent_agent, on_policy_agent, retu
 from .budget import Budget
 from .data import stack_frames
 from .envs import angle_normalize
-from .files import atomic_write
 from .latent_training import latent_multistep_errors
 from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe, refit_recipe
+from .results import cached_row
 from .store import artefact_key
 from .trained_models import get_model, machine
 from .true_dynamics import TrueDynamics, observed_reward
@@ -178,14 +177,9 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
         if (method is not None and method not in methods) or (only is not None and agent not in only):
             continue
         key = row_key(agent, recipe, budget, reward_seed, method)
-        path = None if cache is None else Path(cache) / f"{key}.json"
-        if path is not None and path.is_file():
-            row = json.loads(path.read_text())
-            row["data"].setdefault("method", method)
-        else:
-            row = _study_row(agent, role, recipe, method, env, budget, device, reward_seed)
-            if path is not None:
-                atomic_write(path, json.dumps(row).encode())
+        row = cached_row(cache, key, lambda: _study_row(agent, role, recipe, method, env, budget, device,
+                                                        reward_seed))
+        row["data"].setdefault("method", method)
         rows.append(row)
         if report is not None:
             report(row)
