@@ -83,14 +83,16 @@ def measure(budget) -> list[dict]:
     mpc = dict(propagation=BOOK_PROPAGATION, start="upright", action_repeat=REPEAT, progress=False)
     config = cem_config(budget)
     episode = lambda model, reward: mpc_episode(env, model, reward, T, config, seed=0, **mpc)
-    runs = {"CEM on the simulator": episode(TrueDynamics(env, action_repeat=REPEAT), step_reward)}
+    runs = {("CEM on the simulator", "reference"): episode(TrueDynamics(env, action_repeat=REPEAT), step_reward)}
     physical = get_model(physical_gp_recipe(CARTPOLE, budget, REPEAT), progress=False).model
-    runs["physical GP, random data"] = episode(physical, step_reward)
+    runs[("physical GP, random data", "random data")] = episode(physical, step_reward)
     rows = []
 
-    def report(new_runs):
+    def report(new_runs, model=None):
         new = [{"quantity": f"{name}: steps with the pole up (of {T})", "value": steps_up(run),
-                "note": f"return {run['return']:.1f} of at most {REPEAT * T}"} for name, run in new_runs.items()]
+                "note": f"return {run['return']:.1f} of at most {REPEAT * T}",
+                "data": {"model": model or name.split(",")[0], "stage": stage, "return": float(run["return"])}}
+               for (name, stage), run in new_runs.items()]
         for row in new:
             print(row["quantity"], row["value"], row["note"], flush=True)
         rows.extend(new)
@@ -100,18 +102,22 @@ def measure(budget) -> list[dict]:
     agents.update({f", {lever}": recipe for lever, recipe in lever_recipes(budget).items()})
     for label, recipe in agents.items():
         agent = latent_agent(recipe, device=device)
-        runs = {f"latent GP (joint{label}), random data": episode(agent.model, agent.reward)}
+        model = f"latent GP{label}" if label else "latent GP"
+        runs = {(f"latent GP (joint{label}), random data", "random data"): episode(agent.model, agent.reward)}
         rounds = on_policy_mpc(env, copy.deepcopy(agent.model), agent.reward, rounds=budget.on_policy_rounds,
                                steps=T, config=config, refit_iterations=max(1, budget.dynamics_iterations // 3),
                                seed=1, **mpc)
         for k, run in enumerate(rounds):
-            runs[f"latent GP{label}, on-policy round {k + 1} (evidence {run['evidence']})"] = run
-        report(runs)
+            runs[(f"latent GP{label}, on-policy round {k + 1} (evidence {run['evidence']})",
+                  f"on-policy round {k + 1}")] = run
+        report(runs, model)
         relative = agent.readout()
-        model = f"latent state{label}" if label else "latent state"
-        rows.extend({"quantity": f"{model}: relative read-out RMSE of {name}", "value": float(v),
-                     "note": "SVR read-out (Section 5.3), test RMSE / std"} for name, v in zip(STATE_NAMES, relative))
-        print(f"{model}: relative read-out RMSE " + ", ".join(f"{n} {v:.2f}" for n, v in zip(STATE_NAMES, relative)),
+        state = f"latent state{label}" if label else "latent state"
+        rows.extend({"quantity": f"{state}: relative read-out RMSE of {name}", "value": float(v),
+                     "note": "SVR read-out (Section 5.3), test RMSE / std",
+                     "data": {"model": model, "stage": "read-out", "dimension": name}}
+                    for name, v in zip(STATE_NAMES, relative))
+        print(f"{state}: relative read-out RMSE " + ", ".join(f"{n} {v:.2f}" for n, v in zip(STATE_NAMES, relative)),
               flush=True)
     return rows
 

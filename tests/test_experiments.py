@@ -160,3 +160,21 @@ def test_a_record_keeps_what_its_verdict_reads_and_refuses_what_it_cannot_read(t
     for bad, match in (({"better": "smaller"}, "'better'"), ({"criterion": {"text": "t", "met": "yes"}}, "'criterion'")):
         with pytest.raises(ValueError, match=match):
             save_result("rules", [{**rows[0], **bad}], budget="cpu", seed=0, wall_time_s=1.0, results_dir=tmp_path)
+
+
+def test_transfer_updated_replaces_the_evidence_and_keeps_the_original(tmp_path):
+    from lgp_minimal.dynamics import GPDynamics
+    from lgp_minimal.transfer import new_rollouts, updated
+    from lgp_minimal.results import cached_row
+
+    budget = get_budget("ci")
+    data = new_rollouts(budget, "mass 0.2")
+    gp = GPDynamics(3, 1)                             # the Pendulum state (cos, sin, theta_dot)
+    gp.set_data(np.zeros((3, 3)), np.zeros((3, 1)), np.ones((3, 3)))
+    new = updated(gp, data)
+    n = data.actions.shape[0] * data.actions.shape[1]
+    assert new.gp.train_x.shape[0] == n and gp.gp.train_x.shape[0] == 3
+    calls = []
+    compute = lambda: calls.append(1) or {"quantity": "q", "value": 1.0}
+    assert cached_row(tmp_path, "k", compute) == cached_row(tmp_path, "k", compute) and len(calls) == 1
+    assert cached_row(None, "k", compute) and len(calls) == 2
