@@ -180,11 +180,27 @@ def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
              + (f" on {source['machine']}" if "machine" in source else "")
              + (f", {source['code']}" if "code" in source else "") + ".*", "",
              "| quantity | value | note |", "|---|---|---|"]
+    differs = build_differs(source)
+    if differs:
+        lines[1:1] = ["", f"*This page was built {differs}: rerun the script to make the record here.*"]
     for row in record["rows"]:
         value = row["value"]
         shown = f"{value:.4g}" if isinstance(value, float) else ("" if value is None else str(value))
         lines.append(f"| {row['quantity']} | {shown} | {row['note']} |")
     return "\n".join(lines)
+
+
+def build_differs(source: dict) -> str:
+    """How this build differs from a record's provenance (``source``: its machine and code), in
+    words ("on ... and from ..."), or "" if it does not (or the record does not say)."""
+    from .trained_models import code_version, machine
+
+    parts = []
+    if source.get("machine") and source["machine"] != machine():
+        parts.append(f"on another machine ({machine()})")
+    if source.get("code") and source["code"] != code_version():
+        parts.append(f"from other code ({code_version()})")
+    return " and ".join(parts)
 
 
 def provenance(script: str, started: float) -> dict:

@@ -47,6 +47,9 @@ def test_experiment_markdown_says_how_to_produce_a_missing_record(tmp_path):
                 wall_time_s=60.0, results_dir=tmp_path, provenance={"machine": "m", "code": "c"})
     text = experiment_markdown("thing", tmp_path)
     assert "budget `ci`" in text and "1.0 min on m, c" in text and "| q | 1.5 | n |" in text
+    assert "built on another machine" in text and "and from other code" in text   # m and c are not this build's
+    from lgp_minimal.results import build_differs, provenance
+    assert build_differs(provenance("x.py", 0.0)) == ""
 
 
 @pytest.mark.parametrize("script", EXPERIMENTS, ids=lambda p: p.stem)
