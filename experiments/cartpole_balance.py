@@ -19,6 +19,9 @@ from the start on) for
    - "500 sequences": the thesis's 500 training sequences instead of ``joint_sequences``, for a
      fifth of the epochs (the same number of gradient steps; its validation and test sequences
      are drawn anew with the larger set);
+   - both together, with the motion term's weight scaled to the joint objective's Gaussian
+     likelihood (``JOINT_MOTION_WEIGHT``, derived there), after the first lever's lambda = 20
+     had blurred the angle (its read-out worse than without the term);
 
 and what each latent state holds: Section 5.3's read-out (``LatentAgent.readout``: one RBF
 support-vector regressor per physical state dimension, fitted on the training encodings, tested on
@@ -53,6 +56,13 @@ CARTPOLE = "lgp/CartPole-v0"
 REPEAT = ACTION_REPEAT[CARTPOLE]
 STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
 THESIS_SEQUENCES = 500                               # the thesis's training sequences (Section 5.7.2)
+# The AE's lambda scaled to the joint objective's Gaussian likelihood. Per pixel and per logit l of
+# the decoder (x = sigmoid(l)), the AE's BCE has the gradient x - o and its motion term
+# 2 lambda dx x(1 - x) (dx: the error of the frame difference); the joint objective's
+# 1/2 (o - x)^2 has (x - o) x(1 - x) and its motion term the same 2 lambda dx x(1 - x). The ratio
+# of the two is 2 lambda x(1 - x) in the AE and 2 lambda in the joint model, so the AE's balance
+# at a mid-grey pixel (x(1 - x) = 1/4) is lambda / 4 in the joint objective.
+JOINT_MOTION_WEIGHT = MOTION_WEIGHT / 4
 
 
 def lever_recipes(budget) -> dict[str, Recipe]:
@@ -61,8 +71,10 @@ def lever_recipes(budget) -> dict[str, Recipe]:
     data = base.config["data"]
     scale = THESIS_SEQUENCES / data["split"][0]
     more = {**data, "split": [THESIS_SEQUENCES, *data["split"][1:]]}
-    changes = {"motion term": {"motion": MOTION_WEIGHT},
-               f"{THESIS_SEQUENCES} sequences": {"data": more, "epochs": max(1, round(base.config["epochs"] / scale))}}
+    sequences = {"data": more, "epochs": max(1, round(base.config["epochs"] / scale))}
+    changes = {"motion term": {"motion": MOTION_WEIGHT}, f"{THESIS_SEQUENCES} sequences": sequences,
+               f"motion term (lambda {JOINT_MOTION_WEIGHT:g}) and {THESIS_SEQUENCES} sequences":
+                   {"motion": JOINT_MOTION_WEIGHT, **sequences}}
     return {lever: Recipe(f"{base.name}, {lever}", "joint", {**base.config, **change}, base.init_from)
             for lever, change in changes.items()}
 
