@@ -12,7 +12,7 @@ from the start on) for
    for ``on_policy_rounds`` rounds;
 5. the levers that might put the velocities into the latent state, one joint model each, trained
    like the first (same seed, warm start, prediction term, evidence and gradient steps) with one
-   change (``LEVERS``), each with its own reward MLP, from random data and after the on-policy
+   change (``lever_recipes``), each with its own reward MLP, from random data and after the on-policy
    rounds:
    - "motion term": the motion term of chapter 5.5 (lambda = ``MOTION_WEIGHT``) added to the
      reconstruction of the joint objective, the remedy that put the velocity into the Pendulum AE;
@@ -31,8 +31,9 @@ writes everything to ``experiments/results/cartpole_balance.json``, which chapte
 
     LGP_BUDGET=cpu python experiments/cartpole_balance.py [--results-dir DIR]
 
-The levers' joint models train on first use (about 30 min each at ``cpu`` on 2 cores, resumable
-from their checkpoints in the cache) and are then read from the cache.
+The levers' joint models train on first use and are then read from the cache (at ``cpu`` 26-44
+min each with one torch thread on a 2-core AMD EPYC that ran other work beside them; resumable
+from their checkpoints in the cache).
 """
 from __future__ import annotations
 

@@ -68,6 +68,14 @@ def agent_names(budget: Budget) -> list[str]:
     return [PHYSICAL] + [latent_name(s) for s in transfer_seeds(budget)]
 
 
+def _seed_of(agent: str, budget: Budget) -> int:
+    """The joint seed of a latent agent of the study."""
+    seed = next((s for s in transfer_seeds(budget) if latent_name(s) == agent), None)
+    if seed is None:
+        raise ValueError(f"unknown agent {agent!r}; the study's are {agent_names(budget)}")
+    return seed
+
+
 def new_rollouts(budget: Budget, change: str) -> Rollouts:
     """The changed Pendulum's random rollouts that become the updated model's evidence."""
     return collect_rollouts(PENDULUM, budget.transfer_rollouts, NEW_DATA_LENGTH, seed=NEW_DATA_SEED,
@@ -93,10 +101,8 @@ def agent_models(agent: str, budget: Budget, device=None, reward_seed: int = 0):
     if agent == PHYSICAL:
         got = get_model(physical_gp_recipe(PENDULUM, budget), device=device, progress=False)
         return got.model, observed_reward(gymnasium.make(PENDULUM)), [got]
-    seed = next((s for s in transfer_seeds(budget) if latent_name(s) == agent), None)
-    if seed is None:
-        raise ValueError(f"unknown agent {agent!r}; the study's are {agent_names(budget)}")
-    la = latent_agent(joint_recipe(PENDULUM, budget, seed), device=device, reward_seed=reward_seed)
+    la = latent_agent(joint_recipe(PENDULUM, budget, _seed_of(agent, budget)), device=device,
+                      reward_seed=reward_seed)
     return la.model, la.reward, [la.obtained, la.reward_obtained]
 
 
@@ -128,7 +134,7 @@ def row_key(agent: str, change: str, variant: str, budget: Budget, reward_seed: 
     """The cache key of an episode's row: the agent's recipes, the change and variant, the CEM
     sizes, the episode's length, the new evidence and the reward model's seed."""
     recipe = (physical_gp_recipe(PENDULUM, budget) if agent == PHYSICAL else
-              joint_recipe(PENDULUM, budget, next(s for s in transfer_seeds(budget) if latent_name(s) == agent)))
+              joint_recipe(PENDULUM, budget, _seed_of(agent, budget)))
     return artefact_key({"agent": agent, "recipe": recipe.key, "change": CHANGES[change], "variant": variant,
                          "cem": dataclasses.asdict(cem_config(budget)), "steps": budget.control_steps,
                          "evidence": [budget.transfer_rollouts, NEW_DATA_LENGTH, NEW_DATA_SEED],
