@@ -113,6 +113,13 @@ def episode(model, reward, change: str, budget: Budget) -> dict:
                        propagation=BOOK_PROPAGATION, progress=False, seed=EPISODE_SEED)
 
 
+def variant_episode(model, reward, change: str, variant: str, budget: Budget) -> dict:
+    """The row data (:func:`episode_data`) of one episode of ``model`` in the changed Pendulum,
+    as trained ("unchanged") or with the changed system's evidence ("updated")."""
+    m = updated(model, new_rollouts(budget, change)) if variant == "updated" else model
+    return episode_data(episode(m, reward, change, budget))
+
+
 def episode_data(run: dict) -> dict:
     """What a row keeps of an episode (plain lists)."""
     return {"return": float(run["return"]),
@@ -160,9 +167,7 @@ def transfer_study(budget: Budget, device=None, cache: str | Path | None = None,
         for change in CHANGES:
             for variant in VARIANTS:
                 def compute():
-                    model, reward = models()
-                    m = updated(model, new_rollouts(budget, change)) if variant == "updated" else model
-                    return row(agent, change, variant, episode_data(episode(m, reward, change, budget)), budget)
+                    return row(agent, change, variant, variant_episode(*models(), change, variant, budget), budget)
 
                 key = row_key(agent, change, variant, budget, reward_seed)
                 rows.append(cached_row(cache, key, compute))
