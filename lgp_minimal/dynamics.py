@@ -14,13 +14,15 @@ Thesis: Sections 4.1, 4.2, 5.4, 5.6. Chapter: book/05_6_gp_dynamics_on_states.ip
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import torch
 from torch import nn
 
 from .gp import GP, IdentityMean
 from .posterior import MEAN_BLOCK
-from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
+from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR, gamma_log_prob
 
 
 
@@ -44,18 +46,38 @@ class GPDynamics(nn.Module):
         outputscale_prior, lengthscale_prior: Gamma (concentration, rate) or None.
         snr_penalty: use Eq. (5.4.1) in ``fit``. noise_bound: lower bound on sigma_n^2.
         dtype: of the GP linear algebra (float64; float32 shows the instabilities of Section 5.4).
+        gp_factory: what makes the GP from the first evidence, called as
+            ``gp_factory(x, y, mean=..., noise_bound=..., dtype=...)`` (default ``GP``, the exact
+            GP; ``sparse_gp.SparseGP.factory(M)`` for M inducing inputs). Training, prediction
+            and moment matching read only its ``fit``, ``posterior()`` and hyperparameters.
     """
 
     def __init__(self, state_dim: int, action_dim: int, outputscale_prior=OUTPUTSCALE_PRIOR,
                  lengthscale_prior=LENGTHSCALE_PRIOR, snr_penalty: bool = True,
-                 noise_bound: float = 1e-4, dtype: torch.dtype = torch.float64):
+                 noise_bound: float = 1e-4, dtype: torch.dtype = torch.float64,
+                 gp_factory: Callable[..., GP] | None = None):
         super().__init__()
         if state_dim < 1 or action_dim < 1:
             raise ValueError(f"state_dim and action_dim must be >= 1, got {state_dim}, {action_dim}")
+        if gp_factory is not None and not callable(gp_factory):
+            raise ValueError(f"gp_factory must be callable like GP (or None for the exact GP), "
+                             f"got {gp_factory!r}")
         self.state_dim, self.action_dim = state_dim, action_dim
         self.outputscale_prior, self.lengthscale_prior = outputscale_prior, lengthscale_prior
         self.snr_penalty, self.noise_bound, self.dtype = snr_penalty, noise_bound, dtype
+        self.gp_factory = gp_factory or GP
         self.gp: GP | None = None
+
+    def log_prior(self) -> torch.Tensor:
+        """The log Gamma hyperpriors of this model (Section 5.6) at the GP's hyperparameters,
+        summed (0 without priors); the latent objectives add it as this model's fit does."""
+        gp = self.require_gp()
+        out = gp.raw_noise.new_zeros(())
+        if self.outputscale_prior is not None:
+            out = out + gamma_log_prob(gp.outputscale, *self.outputscale_prior).sum()
+        if self.lengthscale_prior is not None:
+            out = out + gamma_log_prob(gp.lengthscale, *self.lengthscale_prior).sum()
+        return out
 
     # ----- evidence ----------------------------------------------------------------------------
     def _inputs(self, states, actions) -> torch.Tensor:
@@ -76,8 +98,8 @@ class GPDynamics(nn.Module):
         if y.shape != (x.shape[0], self.state_dim):
             raise ValueError(f"next_states must be ({x.shape[0]}, {self.state_dim}), got {tuple(y.shape)}")
         if self.gp is None:
-            self.gp = GP(x, y, mean=IdentityMean(self.state_dim), noise_bound=self.noise_bound,
-                         dtype=self.dtype)
+            self.gp = self.gp_factory(x, y, mean=IdentityMean(self.state_dim),
+                                      noise_bound=self.noise_bound, dtype=self.dtype)
         else:
             self.gp.set_data(x, y)
 

@@ -229,14 +229,17 @@ class GP(nn.Module):
         data or a hyperparameter changes; otherwise it is built afresh, differentiable in the
         hyperparameters and the data."""
         if self._needs_graph():
-            return posterior(self.train_x, self.train_y, self.lengthscale, self.outputscale,
-                             self.noise, self.mean)
+            return self._new_posterior()
         key = self._state_key()
         if self._posterior is None or self._posterior[0] != key:
             with torch.no_grad():
-                self._posterior = (key, posterior(self.train_x, self.train_y, self.lengthscale,
-                                                  self.outputscale, self.noise, self.mean))
+                self._posterior = (key, self._new_posterior())
         return self._posterior[1]
+
+    def _new_posterior(self) -> Posterior:
+        """The posterior of the current data and hyperparameters, computed now (Eq. 3.3.11)."""
+        return posterior(self.train_x, self.train_y, self.lengthscale, self.outputscale,
+                         self.noise, self.mean)
 
     def predict(self, test_x, full_cov: bool = False, noise: bool = False):
         """Posterior of the latent f at ``test_x`` (M, D), Eq. (3.3.11) with the mean function

@@ -33,6 +33,7 @@ from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
 from .progress import tqdm
 from .representation import LATENT_DIMS
+from .sparse_gp import SparseGP
 
 ACTION_REPEAT = {"lgp/Pendulum-v0": 1, "lgp/CartPole-v0": 3}      # Section 5.7.2
 GP_LR = (1e-5, 0.05)                                               # eta0, eta* of Eq. (5.7.1)
@@ -131,6 +132,10 @@ class JointConfig:
     motion: weight lambda of the motion term on the reconstruction (``objectives.mll_objective``;
     beyond the thesis; 0: left out, and left out of :meth:`fields`, so the settings of every model
     trained without it keep their keys).
+    inducing: M inducing inputs of a sparse GP (``sparse_gp.SparseGP``, beyond the thesis) trained
+    with the SVGP bound on the minibatches in place of the subset-of-data MLL; its posterior is the
+    collapsed optimum on the ``evidence`` transitions (give it all of them). 0: the exact GP (and
+    left out of :meth:`fields`, like ``motion``).
     """
 
     epochs: int
@@ -145,6 +150,7 @@ class JointConfig:
     lr: float = 1e-3
     gp_lr: tuple[float, float] = GP_LR
     motion: float = 0.0
+    inducing: int = 0
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "evidence", "width"):
@@ -171,6 +177,14 @@ class JointConfig:
                              f"got {self.motion!r}")
         if self.motion and self.objective != "mll":
             raise ValueError("the motion term is part of the MLL objective; use objective='mll'")
+        if not (isinstance(self.inducing, int) and not isinstance(self.inducing, bool) and self.inducing >= 0):
+            raise ValueError(f"JointConfig.inducing must be an integer >= 0 (M inducing inputs; 0: the "
+                             f"exact GP), got {self.inducing!r}")
+        if self.inducing and self.objective != "mll":
+            raise ValueError("a sparse GP (inducing > 0) trains with the MLL objective; use objective='mll'")
+        if self.inducing > self.evidence:
+            raise ValueError(f"JointConfig.inducing ({self.inducing}) must not exceed evidence "
+                             f"({self.evidence}): the inducing inputs start at k-means centres of it")
         if not positive(self.lr):
             raise ValueError(f"JointConfig.lr must be a finite number > 0 (Adam's step size), got {self.lr!r}")
         if not (isinstance(self.gp_lr, (tuple, list)) and len(self.gp_lr) == 2 and all(positive(v) for v in self.gp_lr)):
@@ -189,19 +203,22 @@ class JointConfig:
         return dataclasses.replace(self, **changes)
 
     def fields(self) -> dict:
-        """The settings as a dict (``dataclasses.asdict``), ``motion`` only where it is on."""
+        """The settings as a dict (``dataclasses.asdict``), ``motion`` and ``inducing`` only where
+        they are on."""
         out = dataclasses.asdict(self)
-        if not self.motion:
-            del out["motion"]
+        for name in ("motion", "inducing"):
+            if not out[name]:
+                del out[name]
         return out
 
 
 def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bool,
-                     init_from=None) -> LatentGPDynamics:
+                     init_from=None, inducing: int = 0, seed: int = 0) -> LatentGPDynamics:
     """An untrained latent model of ``env_id``'s latent size (its GP has no evidence yet);
     ``init_from``: an ``Autoencoder`` whose encoder and decoder weights it starts from (a warm start
     from Section 5.5, beyond the thesis; a Gaussian encoder's log-variance head is not copied into a
-    Dirac encoder)."""
+    Dirac encoder). ``inducing``: M > 0 makes its GP a ``SparseGP`` with M inducing inputs, which
+    start at k-means centres (seeded by ``seed``) of its first evidence."""
     J = LATENT_DIMS[env_id]
     encoder = Encoder(J, probabilistic=probabilistic, width=width)
     decoder = Decoder(J, width=width)
@@ -210,7 +227,8 @@ def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bo
                      if k in encoder.state_dict() and v.shape == encoder.state_dict()[k].shape}
         encoder.load_state_dict(enc_state, strict=False)
         decoder.load_state_dict(init_from.decoder.state_dict())
-    return LatentGPDynamics(encoder, decoder, GPDynamics(J, action_dim))
+    factory = SparseGP.factory(inducing, seed=seed) if inducing else None
+    return LatentGPDynamics(encoder, decoder, GPDynamics(J, action_dim, gp_factory=factory))
 
 
 def checkpoint_settings(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig,
@@ -268,7 +286,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     torch.manual_seed(seed)
     device = torch.device("cpu" if device is None else device)
     model = new_latent_model(env_id, train.actions.shape[-1], config.width, config.probabilistic,
-                             init_from).to(device)
+                             init_from, inducing=config.inducing, seed=seed).to(device)
     obs = torch.from_numpy(train.observations).to(device)                 # (n, T + 1, 6, H, W)
     acts = torch.from_numpy(train.actions.astype(np.float32)).to(device)
     val_obs = torch.from_numpy(val.observations).to(device)
@@ -280,11 +298,21 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
 
     def set_evidence():
         model.set_evidence(obs[ev_i, ev_t], acts[ev_i, ev_t], obs[ev_i, ev_t + 1])
+        if config.inducing:          # q(u) to its optimum on the encoded evidence: never a stale q
+            model.gp_dynamics.gp.set_optimal_variational()
 
     set_evidence()
     nets = list(model.encoder.parameters()) + list(model.decoder.parameters())
+    gp = model.gp_dynamics.gp
+    if config.inducing:
+        # the variational parameters (Z, q(u)) move with the latents, at the networks' rate; the
+        # kernel hyperparameters follow Eq. (5.7.1) as the exact GP's do
+        nets += [gp.inducing_x, gp.q_mean, gp.q_sqrt]
+        hyper = [gp.raw_lengthscale, gp.raw_outputscale, gp.raw_noise]
+    else:
+        hyper = gp.parameters()
     opt_nets = torch.optim.Adam(nets, lr=config.lr)
-    opt_gp = torch.optim.Adam(model.gp_dynamics.gp.parameters(), lr=config.gp_lr[0])
+    opt_gp = torch.optim.Adam(hyper, lr=config.gp_lr[0])
     keys = ("loss", "reconstruction", "mll_per_point", "val_one_step", "gp_lr", "lengthscale",
             "outputscale", "noise", "epoch_time_s")
     state = {"epoch": 0, "history": {k: [] for k in keys}, "best": float("inf"), "best_epoch": 0,

@@ -30,12 +30,13 @@ import torch
 
 from .gp import GP, IdentityMean
 from .linalg import check_covariance
+from .posterior import Posterior
 
 
 BLOCK_ELEMENTS = 2**23          # N x N entries per chunk of inputs: 64 MB of float64
 
 
-def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool = False,
+def moment_matching(gp: GP | Posterior, mean: torch.Tensor, cov: torch.Tensor, noise: bool = False,
                     chunk: int | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Exact predictive moments of f(x) for x ~ N(mean (B, D), cov (B, D, D)).
 
@@ -47,13 +48,21 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
     | S           | (B, E, E)  | cov[f(x)] of the latent f (plus sigma_n^2 on the diagonal with ``noise=True``) |
     | C           | (B, D, E)  | the input-output covariance cov[x, f(x)]                       |
 
+    ``gp``: a GP (its ``posterior()`` is read) or a ``Posterior`` itself; only the posterior is
+    read, so a sparse GP's (``sparse_gp``: the inducing inputs in place of X, its weights and
+    variance matrix in place of alpha and Ky^-1, PILCO's sparse moment matching) works unchanged.
     ``cov`` must be symmetric positive semi-definite (else a ValueError). Differentiable in ``mean`` and ``cov`` (the GP's hyperparameters are held fixed).
     ``chunk`` inputs share one batched matmul of chunk x N x N entries (default: as many as fit
     in 2^23 entries, i.e. 8 at N = 1000 and 200 at N = 200).
     """
-    if gp.mean is not None and not isinstance(gp.mean, IdentityMean):
+    if isinstance(gp, Posterior):
+        post = gp
+    else:
+        with torch.no_grad():
+            post = gp.posterior()
+    if post.mean is not None and not isinstance(post.mean, IdentityMean):
         raise NotImplementedError("moment_matching supports a zero mean or IdentityMean only")
-    X = gp.train_x                                                            # (N, D)
+    X = post.train_x                                                          # (N, D)
     N, D = X.shape
     mean = torch.as_tensor(mean, dtype=X.dtype)
     cov = torch.as_tensor(cov, dtype=X.dtype)
@@ -64,20 +73,18 @@ def moment_matching(gp: GP, mean: torch.Tensor, cov: torch.Tensor, noise: bool =
         raise ValueError("mean contains NaN or inf")
     check_covariance(cov, "cov (the input covariance)")
     chunk = chunk or max(1, BLOCK_ELEMENTS // (N * N))
-    with torch.no_grad():
-        post = gp.posterior()
     beta, W = post.alpha, post.pair_weights                                   # (E, N), (E, E, N * N)
     ls2 = post.lengthscale.square()                                           # (E, D) Lambda
     sf2, sn2 = post.outputscale, post.noise                                   # (E,), (E,)
     E = ls2.shape[0]
     # Without gradients the N x N blocks go to one reused buffer: allocating fresh pages for every
     # block costs more than the matmul and the exp together.
-    differentiable = torch.is_grad_enabled() and (mean.requires_grad or cov.requires_grad)
+    differentiable = torch.is_grad_enabled() and any(t.requires_grad for t in (mean, cov, X, beta))
     buffer = None if differentiable else X.new_empty(min(chunk, mean.shape[0]), N, N)
     outs = [_moments_chunk(X, beta, W, ls2, sf2, mean[s:s + chunk], cov[s:s + chunk], buffer)
             for s in range(0, mean.shape[0], chunk)]
     M, S, C = (torch.cat(parts) for parts in zip(*outs))
-    if isinstance(gp.mean, IdentityMean):
+    if isinstance(post.mean, IdentityMean):
         # f = x_{:E} + g: E[f] = m_{:E} + E[g]; cov[x, f] = Sigma_{:, :E} + cov[x, g];
         # cov[f] = Sigma_{:E, :E} + cov[g] + cov[x_{:E}, g] + cov[x_{:E}, g]^T
         M = M + mean[:, :E]

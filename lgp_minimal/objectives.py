@@ -17,6 +17,10 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
   budgets to learn the velocity. ``motion > 0`` adds the motion term of ``autoencoders`` (chapter
   5.5) to term I: - lambda T/B sum ||(x_t - x_{t-1}) - (i_t - i_{t-1})||^2 on the reconstruction
   x = dec(s_t) of o_t = (i_t, i_{t-1}), the frame difference's share of the loss raised by lambda.
+  With a sparse GP (``sparse_gp.SparseGP``, beyond the thesis: its Chapter 6's first proposal),
+  III is the SVGP bound of the batch scaled to all T points, N/B sum_i E_q log p(s_t | f) - KL,
+  instead of the subset-of-data MLL, and the prediction term decodes q(u)'s predictive mean at
+  every batch point.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
   is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on
@@ -35,7 +39,8 @@ from .kernels import rbf
 from .gp import IdentityMean
 from .mll import ExactMLL
 from .posterior import posterior
-from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR, gamma_log_prob, snr_penalty
+from .priors import snr_penalty
+from .sparse_gp import SparseGP
 
 LOG_2PI_E = math.log(2 * math.pi * math.e)
 
@@ -83,12 +88,13 @@ def _encode(encoder, obs, generator):
     return out, None
 
 
-def _gp_terms(gp, priors: bool, penalty: bool):
-    log_prior = gp.raw_noise.new_zeros(())
-    if priors:
-        log_prior = (gamma_log_prob(gp.outputscale, *OUTPUTSCALE_PRIOR).sum()
-                     + gamma_log_prob(gp.lengthscale, *LENGTHSCALE_PRIOR).sum())
-    pen = snr_penalty(gp.outputscale, gp.noise).sum() if penalty else log_prior.new_zeros(())
+def _gp_terms(dynamics, priors: bool, penalty: bool):
+    """The GP dynamics model's own log hyperpriors and signal-to-noise penalty (``GPDynamics``'s
+    settings; Section 5.7.2 uses Section 5.6's), each switched off by its flag."""
+    gp = dynamics.require_gp()
+    log_prior = dynamics.log_prior() if priors else gp.raw_noise.new_zeros(())
+    pen = (snr_penalty(gp.outputscale, gp.noise).sum() if penalty and dynamics.snr_penalty
+           else log_prior.new_zeros(()))
     return log_prior, pen
 
 
@@ -127,10 +133,19 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
     decoded_next = model.decoder(s_next)
     rec = scale * gaussian_log_likelihood(next_obs, decoded_next).sum()                  # I
     ent = scale * gaussian_entropy(q_next[1]).sum() if q_next is not None else rec.new_zeros(())  # II
-    mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                      # III (E,)
-    log_prior, pen = _gp_terms(gp, priors, penalty)
+    sparse = isinstance(gp, SparseGP)
+    if sparse:                    # III with inducing inputs: the SVGP bound, scaled to all T points
+        x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1)
+        mll = gp.elbo(x, s_next, n_total)
+    else:
+        mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                  # III (E,)
+    log_prior, pen = _gp_terms(model.gp_dynamics, priors, penalty)
     pred = rec.new_zeros(())
-    if prediction:
+    if prediction and sparse:      # the prediction term from q(u): every batch point is scored
+        x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
+        mean_p = gp.variational_posterior().predict(x, name="latent inputs")[0]
+        pred = scale * gaussian_log_likelihood(next_obs, model.decoder(mean_p.to(s_next.dtype))).sum()
+    elif prediction:
         h = B // 2
         x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
         mean_p, _ = gp_predictive(gp, x[:h], s_next[:h].to(x.dtype), x[h:])
@@ -142,7 +157,7 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
         mot = scale * motion_error(decoded_next, next_obs).sum()
         loss = loss + motion * mot.double() / n_total
     return {"loss": loss, "reconstruction": rec.detach(), "entropy": ent.detach(),
-            "mll": mll.detach(), "mll_per_point": mll.detach() / B, "penalty": pen.detach(),
+            "mll": mll.detach(), "mll_per_point": mll.detach() / (n_total if sparse else B), "penalty": pen.detach(),
             "prediction": pred.detach(), "motion": mot.detach()}
 
 
@@ -178,6 +193,9 @@ def kl_objective(model, obs, actions, next_obs, n_total: int, generator=None,
         raise ValueError(f"kl_objective needs a batch of at least 4 transitions (half is the GP's "
                          f"evidence), got {B}")
     gp = model.gp_dynamics.gp
+    if isinstance(gp, SparseGP):
+        raise ValueError("kl_objective takes the exact GP's batch predictive; train a sparse GP "
+                         "with the MLL objective (objective='mll')")
     s_prev, _ = _encode(model.encoder, obs, generator)
     s_next, q_next = _encode(model.encoder, next_obs, generator)
     if q_next is None:
@@ -192,7 +210,7 @@ def kl_objective(model, obs, actions, next_obs, n_total: int, generator=None,
     kl_pred = 0.5 * (torch.log(var_p) - lv_q + (lv_q.exp() + (m_q - mean_p) ** 2) / var_p - 1).sum(-1)
     kl_pred = (n_total / (B - h)) * kl_pred.sum()
     kl_prior = (n_total / B) * gaussian_kl(*q_next).sum()
-    log_prior, pen = _gp_terms(gp, priors, penalty)
+    log_prior, pen = _gp_terms(model.gp_dynamics, priors, penalty)
     loss = -(rec.double() - kl_pred - kl_prior.double() + log_prior) / n_total + pen
     return {"loss": loss, "reconstruction": rec.detach(), "kl_prediction": kl_pred.detach(),
             "kl_prior": kl_prior.detach(), "penalty": pen.detach()}

@@ -107,18 +107,27 @@ class Posterior:
         Ks = rbf(self.train_x, x_star, self.lengthscale, self.outputscale)   # (E, N, M) K_*
         # mean = mu_* + K_*^T Ky^-1 (y - mu)
         mean = self.prior_mean(x_star) + (Ks.mT @ self.alpha.unsqueeze(-1)).squeeze(-1).mT  # (M, E)
-        V = torch.linalg.solve_triangular(self.L, Ks, upper=False)        # (E, N, M) L^-1 K_*
         if full_cov:
-            # cov = K_** - K_*^T Ky^-1 K_* = K_** - V^T V
-            cov = rbf(x_star, x_star, self.lengthscale, self.outputscale) - V.mT @ V  # (E, M, M)
+            # cov = K_** - K_*^T Ky^-1 K_*
+            cov = rbf(x_star, x_star, self.lengthscale, self.outputscale) - self._explained(Ks, True)
             if noise:
                 cov = cov + torch.diag_embed(self.noise[:, None].expand(-1, x_star.shape[0]))
             return mean, cov
-        # diagonal only: var = sigma_f^2 - sum_n V_nm^2
-        var = (self.outputscale[:, None] - V.square().sum(-2)).clamp_min(0.0)  # (E, M)
+        # diagonal only: var = sigma_f^2 - diag(K_*^T Ky^-1 K_*)
+        var = (self.outputscale[:, None] - self._explained(Ks, False)).clamp_min(0.0)  # (E, M)
         if noise:
             var = var + self.noise[:, None]
         return mean, var.mT                                               # (M, E), (M, E)
+
+    def _explained(self, Ks: torch.Tensor, full_cov: bool) -> torch.Tensor:
+        """The variance the evidence explains, K_*^T Ky^-1 K_* (E, M, M), or its diagonal (E, M)
+        without ``full_cov``: V^T V with V = L^-1 K_*, so no M x M matrix in the diagonal case."""
+        V = torch.linalg.solve_triangular(self.L, Ks, upper=False)        # (E, N, M) L^-1 K_*
+        return V.mT @ V if full_cov else V.square().sum(-2)
+
+    def variance_weights(self) -> torch.Tensor:
+        """The matrix C of var f(x_*) = sigma_f^2 - k_*^T C k_*: here Ky^-1, (E, N, N)."""
+        return torch.cholesky_inverse(self.L)
 
     def predict_mean(self, x_star: torch.Tensor, dtype: torch.dtype | None = None,
                      block: int = MEAN_BLOCK, *, name: str = "x_star") -> torch.Tensor:
@@ -165,14 +174,14 @@ class Posterior:
 
     @cached_property
     def pair_weights(self) -> torch.Tensor:
-        """W_ab = alpha_a alpha_b^T - [a = b] Ky_a^-1, flattened: (E, E, N * N), the weights of
-        the second moments in moment matching (``moment_matching``)."""
+        """W_ab = alpha_a alpha_b^T - [a = b] C_a (C = Ky^-1, ``variance_weights``), flattened:
+        (E, E, N * N), the weights of the second moments in moment matching (``moment_matching``)."""
         with torch.no_grad():
-            Kinv = torch.cholesky_inverse(self.L)                              # (E, N, N)
+            Kinv = self.variance_weights()                                     # (E, N, N)
             beta = self.alpha
             W = beta[:, None, :, None] * beta[None, :, None, :]               # (E, E, N, N)
             idx = torch.arange(beta.shape[0])
-            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1
+            W[idx, idx] -= Kinv                                               # a = b: - Ky^-1 (C)
             return W.flatten(-2)
 
 

@@ -203,6 +203,22 @@ def joint_recipe(env_id: str, budget: Budget, seed: int, prediction: float = BOO
     return Recipe(f"{_env_name(env_id)} joint model ({term}), seed {seed}", "joint", config, warm)
 
 
+SPARSE_INDUCING = 200        # M of the sparse joint model (at most a quarter of its transitions)
+
+
+def sparse_joint_recipe(env_id: str, budget: Budget, seed: int) -> Recipe:
+    """The book's joint model of ``seed`` (:func:`joint_recipe`: the prediction term, the warm start,
+    the sequences) with a sparse GP in place of the subset-of-data MLL (beyond the thesis, its
+    Chapter 6's first proposal): M = ``SPARSE_INDUCING`` inducing inputs (a quarter of the
+    transitions at most), the SVGP bound on every minibatch, and all training transitions as the
+    evidence of its collapsed posterior."""
+    book = joint_recipe(env_id, budget, seed)
+    N = budget.joint_sequences * budget.joint_transitions
+    config = {**book.config, "evidence": N, "inducing": min(SPARSE_INDUCING, N // 4)}
+    return Recipe(f"{_env_name(env_id)} joint model (sparse GP, SVGP bound), seed {seed}", "joint",
+                  config, book.init_from)
+
+
 def training_config(recipe: Recipe) -> JointConfig:
     """The ``JointConfig`` of a joint recipe (its configuration without the data and environment)."""
     if recipe.kind != "joint":
@@ -270,7 +286,8 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     chapter 5.7 (the thesis's objective for the
     first seed, the book's for every seed on Pendulum, the first seed on CartPole), which chapters
     5.8 and 5.9 reuse, with their GP refit (Pendulum) and the latent agents' reward models (every
-    Pendulum seed, the first on CartPole); the separate models of 5.7; and the GPs on
+    Pendulum seed, the first on CartPole); chapter 6.1's sparse joint model of the first Pendulum
+    seed and its reward model; the separate models of 5.7; and the GPs on
     physical states of 4.7, 5.7, 5.8 and 5.9."""
     out = [autoencoder_recipe(env, v, budget, s) for env in ENVS for v in VARIANTS for s in budget.ae_seeds]
     out += [autoencoder_recipe(PENDULUM, v, budget, s) for v in MOTION_VARIANTS for s in budget.ae_seeds]
@@ -281,6 +298,8 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     out += [refit_recipe(PENDULUM, budget, s) for s in budget.joint_seeds]
     out += [reward_recipe(joint_recipe(PENDULUM, budget, s)) for s in budget.joint_seeds]
     out.append(reward_recipe(joint_recipe(CARTPOLE, budget, first)))
+    sparse = sparse_joint_recipe(PENDULUM, budget, first)
+    out += [sparse, reward_recipe(sparse)]
     out += [separate_recipe(PENDULUM, budget), separate_recipe(CARTPOLE, budget),
             separate_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
     out += [physical_gp_recipe(PENDULUM, budget),

@@ -40,6 +40,7 @@ from .nets import RewardMLP
 from .recipes import (GP_FIT, NETWORK_KINDS, REWARD_FIT, STORED_BUDGET, Recipe, RepresentationData,
                       book_recipes, rollouts, training_config)
 from .representation import LATENT_DIMS
+from .sparse_gp import SparseGP
 
 RETRAIN_ENV_VAR = "LGP_RETRAIN"
 
@@ -144,10 +145,11 @@ def _autoencoder(c: dict) -> Autoencoder:
                        motion=c.get("motion", 0.0))
 
 
-def _gp_dynamics(c: dict, S: int, A: int) -> GPDynamics:
+def _gp_dynamics(c: dict, S: int, A: int, inducing: int = 0) -> GPDynamics:
     return GPDynamics(S, A, outputscale_prior=tuple(c["outputscale_prior"]),
                       lengthscale_prior=tuple(c["lengthscale_prior"]), snr_penalty=c["snr_penalty"],
-                      noise_bound=c["noise_bound"])
+                      noise_bound=c["noise_bound"],
+                      gp_factory=SparseGP.factory(inducing) if inducing else None)
 
 
 def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool = True,
@@ -227,7 +229,8 @@ def to_payload(recipe: Recipe, model: torch.nn.Module, history: dict) -> dict:
 def _gp_from_state(c: dict, state: dict, prefix: str = "") -> GPDynamics:
     x, y = state[prefix + "gp.train_x"], state[prefix + "gp.train_y"]
     S = y.shape[-1]
-    gp = _gp_dynamics({**GP_FIT, **c}, S, x.shape[-1] - S)
+    Z = state.get(prefix + "gp.inducing_x")                 # a sparse GP's inducing inputs
+    gp = _gp_dynamics({**GP_FIT, **c}, S, x.shape[-1] - S, 0 if Z is None else Z.shape[0])
     gp.set_data(x[:, :S], x[:, S:], y)
     return gp
 
