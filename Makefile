@@ -33,10 +33,11 @@ models: $(BIN)/.installed
 exercises: $(BIN)/.installed
 	$(BIN)/python -m lgp_minimal exercises
 
-## make bench: the MLL benchmark beside GPyTorch (installs gpytorch into the venv)
+## make bench: the benchmarks, the MLL and SGPR bounds beside GPyTorch (installs gpytorch into the venv)
 bench: $(BIN)/.installed
 	$(BIN)/python -m pip install -r requirements-bench.txt
 	$(BIN)/python benchmarks/mll_step.py
+	$(BIN)/python benchmarks/sgpr_bound.py
 	$(BIN)/python benchmarks/predict_mean.py
 	$(BIN)/python benchmarks/moment_matching.py
 	$(BIN)/python benchmarks/cem_action.py

@@ -38,6 +38,7 @@ from .sparse_gp import SparseGP
 ACTION_REPEAT = {"lgp/Pendulum-v0": 1, "lgp/CartPole-v0": 3}      # Section 5.7.2
 GP_LR = (1e-5, 0.05)                                               # eta0, eta* of Eq. (5.7.1)
 OBJECTIVES = {"mll": mll_objective, "kl": kl_objective}
+SVGP_SCALES = ("all", "batch")                                     # JointConfig.svgp_scale
 
 
 def joint_data(env_id: str, sequences: int, val: int, test: int, transitions: int, seed: int = 0,
@@ -135,7 +136,9 @@ class JointConfig:
     inducing: M inducing inputs of a sparse GP (``sparse_gp.SparseGP``, beyond the thesis) trained
     with the SVGP bound on the minibatches in place of the subset-of-data MLL; its posterior is the
     collapsed optimum on the ``evidence`` transitions (give it all of them). 0: the exact GP (and
-    left out of :meth:`fields`, like ``motion``).
+    left out of :meth:`fields`, like ``motion``). svgp_scale: the SVGP bound's weight in the objective:
+    "all" (the bound of all T transitions, T/B times a minibatch's sum; left out of :meth:`fields`)
+    or "batch" (B/T of it: the weight the thesis's term III has, the MLL of one minibatch).
     """
 
     epochs: int
@@ -151,6 +154,7 @@ class JointConfig:
     gp_lr: tuple[float, float] = GP_LR
     motion: float = 0.0
     inducing: int = 0
+    svgp_scale: str = "all"
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "evidence", "width"):
@@ -185,6 +189,10 @@ class JointConfig:
         if self.inducing > self.evidence:
             raise ValueError(f"JointConfig.inducing ({self.inducing}) must not exceed evidence "
                              f"({self.evidence}): the inducing inputs start at k-means centres of it")
+        if self.svgp_scale not in SVGP_SCALES:
+            raise ValueError(f"JointConfig.svgp_scale must be one of {SVGP_SCALES}, got {self.svgp_scale!r}")
+        if self.svgp_scale != "all" and not self.inducing:
+            raise ValueError("svgp_scale weighs the sparse GP's SVGP bound; set inducing > 0 as well")
         if not positive(self.lr):
             raise ValueError(f"JointConfig.lr must be a finite number > 0 (Adam's step size), got {self.lr!r}")
         if not (isinstance(self.gp_lr, (tuple, list)) and len(self.gp_lr) == 2 and all(positive(v) for v in self.gp_lr)):
@@ -203,12 +211,14 @@ class JointConfig:
         return dataclasses.replace(self, **changes)
 
     def fields(self) -> dict:
-        """The settings as a dict (``dataclasses.asdict``), ``motion`` and ``inducing`` only where
-        they are on."""
+        """The settings as a dict (``dataclasses.asdict``), ``motion``, ``inducing`` and
+        ``svgp_scale`` only where they are not their defaults."""
         out = dataclasses.asdict(self)
         for name in ("motion", "inducing"):
             if not out[name]:
                 del out[name]
+        if out["svgp_scale"] == "all":
+            del out["svgp_scale"]
         return out
 
 
@@ -342,6 +352,8 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
                 continue                                 # drop a small remainder batch
             i, t = idx // T, idx % T
             extra = {k: v for k, v in (("prediction", prediction), ("motion", config.motion)) if v}
+            if config.svgp_scale != "all":
+                extra["svgp_scale"] = config.svgp_scale
             terms = fn(model, obs[i, t], acts[i, t], obs[i, t + 1], N, generator, **extra)
             opt_nets.zero_grad()
             opt_gp.zero_grad()

@@ -19,7 +19,8 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
   x = dec(s_t) of o_t = (i_t, i_{t-1}), the frame difference's share of the loss raised by lambda.
   With a sparse GP (``sparse_gp.SparseGP``, beyond the thesis: its Chapter 6's first proposal),
   III is the SVGP bound of the batch scaled to all T points, N/B sum_i E_q log p(s_t | f) - KL,
-  instead of the subset-of-data MLL, and the prediction term decodes q(u)'s predictive mean at
+  instead of the subset-of-data MLL (or, ``svgp_scale="batch"``, B/T of it: the weight of the
+  thesis's III), and the prediction term decodes q(u)'s predictive mean at
   every batch point.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
@@ -108,7 +109,8 @@ def batch_mll(gp, states, actions, next_states) -> torch.Tensor:
 
 def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
                   priors: bool = True, penalty: bool = True,
-                  prediction: float = 0.0, motion: float = 0.0) -> dict[str, torch.Tensor]:
+                  prediction: float = 0.0, motion: float = 0.0,
+                  svgp_scale: str = "all") -> dict[str, torch.Tensor]:
     """Eq. (4.4.15) on a batch, Eqs. (4.4.17)-(4.4.19). See the module docstring.
 
     Args:
@@ -123,6 +125,8 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
             the velocity must be in them. 0 (the default) is the thesis's objective.
         motion: weight lambda of the motion term on the reconstruction of o_t (beyond the thesis;
             the module docstring); 0 (the default) leaves it out.
+        svgp_scale: with a sparse GP, "all" (term III is the SVGP bound of all T transitions) or
+            "batch" (B/T of it, the weight of the subset-of-data III of one minibatch).
     """
     B = obs.shape[0]
     _check_batch(obs, actions, next_obs, n_total)
@@ -137,6 +141,10 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
     if sparse:                    # III with inducing inputs: the SVGP bound, scaled to all T points
         x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1)
         mll = gp.elbo(x, s_next, n_total)
+        if svgp_scale == "batch":
+            mll = mll * (B / n_total)
+        elif svgp_scale != "all":
+            raise ValueError(f"svgp_scale must be 'all' or 'batch', got {svgp_scale!r}")
     else:
         mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                  # III (E,)
     log_prior, pen = _gp_terms(model.gp_dynamics, priors, penalty)
@@ -157,7 +165,7 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
         mot = scale * motion_error(decoded_next, next_obs).sum()
         loss = loss + motion * mot.double() / n_total
     return {"loss": loss, "reconstruction": rec.detach(), "entropy": ent.detach(),
-            "mll": mll.detach(), "mll_per_point": mll.detach() / (n_total if sparse else B), "penalty": pen.detach(),
+            "mll": mll.detach(), "mll_per_point": mll.detach() / (n_total if sparse and svgp_scale == "all" else B), "penalty": pen.detach(),
             "prediction": pred.detach(), "motion": mot.detach()}
 
 

@@ -95,11 +95,13 @@ def _row(agent: str, role: str, seed, data: dict, thesis) -> dict:
             "thesis": thesis, "note": note, "data": {"agent": agent, "role": role, "seed": seed, **data}}
 
 
-def _study_row(agent: str, role: str, recipe, method: str, env, budget: Budget, device,
+def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, device,
                reward_seed: int) -> dict:
-    """The row of one agent of :func:`study_agents`: its episodes run and summarised (a latent
-    agent's with its diagnosis), with the machine that ran them (float32 planning may round
-    differently on another)."""
+    """The row of one agent (as :func:`study_agents` lists them: ``recipe`` None for the simulator,
+    a physical GP's or a joint or refit recipe): its ``budget.control_episodes`` episodes run and
+    summarised (a latent agent's with its diagnosis), with the machine that ran them (float32
+    planning may round differently on another). ``method``: :data:`ON_POLICY` adds the on-policy
+    rounds; :data:`THESIS` puts the thesis's return beside a latent agent's."""
     latent, extra = None, {}
     if recipe is None:
         model, reward = TrueDynamics(env), observed_reward(env)
@@ -177,7 +179,7 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
         if (method is not None and method not in methods) or (only is not None and agent not in only):
             continue
         key = row_key(agent, recipe, budget, reward_seed, method)
-        row = cached_row(cache, key, lambda: _study_row(agent, role, recipe, method, env, budget, device,
+        row = cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget, device,
                                                         reward_seed))
         row["data"].setdefault("method", method)
         rows.append(row)

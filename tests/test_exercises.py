@@ -542,3 +542,32 @@ def test_a_truncated_notebook_is_named_and_the_others_are_regenerated(tmp_path, 
     assert "05_1_broken_exercises.ipynb: its solution notebook in solutions/ cannot be read" in out
     assert "03_3_gaussian_processes_exercises.ipynb: cannot be read" in out
     assert (ex / "03_3_gaussian_processes_exercises.ipynb").read_text() == '{"cells": '         # left as it is
+
+
+def test_sparse_gp_checkers_accept_the_library_and_name_the_slips():
+    import torch
+
+    from lgp_minimal.kernels import rbf
+    from lgp_minimal.teaching.exercises import check_sparse_mean, check_trace_term
+    from lgp_minimal.teaching.exercises.compare import CheckFailed
+
+    def trace_term(X, Z, l, sf2, sn2, root=False, half=0.5):
+        Kuf = rbf(Z, X, l, sf2)
+        trace_q = (Kuf * torch.linalg.solve(rbf(Z, Z, l, sf2), Kuf)).sum()
+        return -half * (X.shape[0] * sf2 - trace_q) / (sn2.sqrt() if root else sn2)
+
+    def sparse_mean(X, y, Z, xs, l, sf2, sn2, slip=None):
+        Kuu, Kuf = rbf(Z, Z, l, sf2), rbf(Z, X, l, sf2)
+        precision = Kuu if slip == "kuu" else Kuu + Kuf @ Kuf.T / (1.0 if slip == "inside" else sn2)
+        return rbf(xs, Z, l, sf2) @ torch.linalg.solve(precision, Kuf @ y) / sn2
+
+    check_trace_term(trace_term)
+    check_sparse_mean(sparse_mean)
+    for bad, match in ((lambda *a: trace_term(*a, root=True), "2 sigma instead of 2 sigma\\^2"),
+                       (lambda *a: trace_term(*a, half=1.0), "the factor 1/2 is missing"),
+                       (lambda *a: -trace_term(*a), "the sign is flipped")):
+        with pytest.raises(CheckFailed, match=match):
+            check_trace_term(bad)
+    for slip, match in (("kuu", "K_uu\\^-1 takes the place of Sigma"), ("inside", "needs its 1 / sigma\\^2")):
+        with pytest.raises(CheckFailed, match=match):
+            check_sparse_mean(lambda *a, s=slip: sparse_mean(*a, slip=s))

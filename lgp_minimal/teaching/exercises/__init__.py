@@ -17,6 +17,7 @@ solutions/ by :mod:`lgp_minimal.teaching.exercise_generation`.
 - ``learning_dynamics_from_visual_input``: 05_7, the latent model's evidence and image errors
 - ``control``: 05_8, the reward model's data and one MPC step in latent space
 - ``transfer``: 05_9, transfer by new evidence and the plan error
+- ``sparse_gps``: 06_1, the collapsed bound's trace term and the sparse predictive mean
 - ``compare``: shared by all: ``CheckFailed``, ``call_student`` and the comparison helpers
 - ``fixtures``: shared by Chapter 5's checkers: random images and a tiny latent model
 """
@@ -30,6 +31,7 @@ from .neural_networks_and_autoencoders import check_reparametrize, check_vae_los
 from .planning_and_control import check_cem_refit, check_mpc_loop
 from .representation_learning import check_frame_errors, check_reconstruction_error, check_svr_regression
 from .sampling_trajectories import check_mm_mean, check_monte_carlo_mean
+from .sparse_gps import check_sparse_mean, check_trace_term
 from .transfer import check_plan_error, check_update_evidence
 
 __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterior", "check_mll",
@@ -38,4 +40,4 @@ __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterio
            "check_svr_regression", "check_frame_errors", "check_dynamics_mean", "check_mean_propagation",
            "check_set_evidence",
            "check_image_errors", "check_reward_data", "check_latent_mpc_action", "check_update_evidence",
-           "check_plan_error"]
+           "check_plan_error", "check_trace_term", "check_sparse_mean"]
