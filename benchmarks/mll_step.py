@@ -31,6 +31,13 @@ def median_times(steps: dict, repeats: int) -> dict:
     return {name: statistics.median(t) for name, t in times.items()}
 
 
+def print_times(steps: dict, ours: str, repeats: int) -> None:
+    """The median milliseconds of each step (``median_times``) and its ratio to ``ours``."""
+    results = median_times(steps, repeats)
+    for name, t in results.items():
+        print(f"{name:45s} {t * 1000:9.1f} ms   ratio lgp/this {results[ours] / t:5.2f}")
+
+
 def lgp_step(x, y, E):
     gp = GP(x, y, lengthscale=torch.full((E, x.shape[1]), 1.5), outputscale=1.0, noise=0.05)
 
@@ -104,10 +111,7 @@ def main():
               f"max rel diff {((mine - ref).abs() / ref.abs()).max().item():.1e}")
     except ImportError:
         print("gpytorch not installed: pip install -r requirements-bench.txt for the comparison")
-    results = median_times(steps, args.repeats)
-    t_lgp = results[ours]
-    for name, t in results.items():
-        print(f"{name:45s} {t * 1000:9.1f} ms   ratio lgp/this {t_lgp / t:5.2f}")
+    print_times(steps, ours, args.repeats)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import torch
 
 from lgp_minimal.sparse_gp import SparseGP
 
-from mll_step import median_times
+from mll_step import print_times
 
 LENGTHSCALE, OUTPUTSCALE, NOISE = 1.5, 1.0, 0.05
 
@@ -101,10 +101,7 @@ def main():
               f"(with lgp's jitter {((jittered - ref).abs() / ref.abs()).max().item():.1e})")
     except ImportError:
         print("gpytorch not installed: pip install -r requirements-bench.txt for the comparison")
-    results = median_times(steps, args.repeats)
-    t_lgp = results[ours]
-    for name, t in results.items():
-        print(f"{name:45s} {t * 1000:9.1f} ms   ratio lgp/this {t_lgp / t:5.2f}")
+    print_times(steps, ours, args.repeats)
 
 
 if __name__ == "__main__":

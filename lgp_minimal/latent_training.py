@@ -134,8 +134,9 @@ class JointConfig:
     beyond the thesis; 0: left out, and left out of :meth:`fields`, so the settings of every model
     trained without it keep their keys).
     inducing: M inducing inputs of a sparse GP (``sparse_gp.SparseGP``, beyond the thesis) trained
-    with the SVGP bound on the minibatches in place of the subset-of-data MLL; its posterior is the
-    collapsed optimum on the ``evidence`` transitions (give it all of them). 0: the exact GP (and
+    with the SVGP bound on the minibatches in place of the subset-of-data MLL; after every epoch
+    its inducing inputs go to k-means centres of the encoded ``evidence`` transitions (give it all
+    of them) and q(u) to the collapsed optimum there, which is its posterior. 0: the exact GP (and
     left out of :meth:`fields`, like ``motion``). svgp_scale: the SVGP bound's weight in the objective:
     "all" (the bound of all T transitions, T/B times a minibatch's sum; left out of :meth:`fields`)
     or "batch" (B/T of it: the weight the thesis's term III has, the MLL of one minibatch).
@@ -308,16 +309,19 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
 
     def set_evidence():
         model.set_evidence(obs[ev_i, ev_t], acts[ev_i, ev_t], obs[ev_i, ev_t + 1])
-        if config.inducing:          # q(u) to its optimum on the encoded evidence: never a stale q
+        if config.inducing:
+            # the encoder moves the latents the inducing inputs summarise: Z to k-means centres of
+            # the encoded evidence, q(u) to its optimum there, every epoch (never a stale Z or q)
+            model.gp_dynamics.gp.place_inducing(seed=seed)
             model.gp_dynamics.gp.set_optimal_variational()
 
     set_evidence()
     nets = list(model.encoder.parameters()) + list(model.decoder.parameters())
     gp = model.gp_dynamics.gp
     if config.inducing:
-        # the variational parameters (Z, q(u)) move with the latents, at the networks' rate; the
-        # kernel hyperparameters follow Eq. (5.7.1) as the exact GP's do
-        nets += [gp.inducing_x, gp.q_mean, gp.q_sqrt]
+        # between renewals q(u) moves with the latents at the networks' rate; the kernel
+        # hyperparameters follow Eq. (5.7.1) as the exact GP's do
+        nets += [gp.q_mean, gp.q_sqrt]
         hyper = [gp.raw_lengthscale, gp.raw_outputscale, gp.raw_noise]
     else:
         hyper = gp.parameters()

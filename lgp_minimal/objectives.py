@@ -20,8 +20,8 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
   With a sparse GP (``sparse_gp.SparseGP``, beyond the thesis: its Chapter 6's first proposal),
   III is the SVGP bound of the batch scaled to all T points, N/B sum_i E_q log p(s_t | f) - KL,
   instead of the subset-of-data MLL (or, ``svgp_scale="batch"``, B/T of it: the weight of the
-  thesis's III), and the prediction term decodes q(u)'s predictive mean at
-  every batch point.
+  thesis's III); the prediction term stays the exact GP's predictive from the batch's first half
+  with the model's hyperparameters, so that the sparse model differs from the book's in III only.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
   is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on
@@ -149,11 +149,7 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
         mll = batch_mll(gp, s_prev, actions.to(s_prev.dtype), s_next)                  # III (E,)
     log_prior, pen = _gp_terms(model.gp_dynamics, priors, penalty)
     pred = rec.new_zeros(())
-    if prediction and sparse:      # the prediction term from q(u): every batch point is scored
-        x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
-        mean_p = gp.variational_posterior().predict(x, name="latent inputs")[0]
-        pred = scale * gaussian_log_likelihood(next_obs, model.decoder(mean_p.to(s_next.dtype))).sum()
-    elif prediction:
+    if prediction:
         h = B // 2
         x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
         mean_p, _ = gp_predictive(gp, x[:h], s_next[:h].to(x.dtype), x[h:])

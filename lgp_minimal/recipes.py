@@ -203,24 +203,25 @@ def joint_recipe(env_id: str, budget: Budget, seed: int, prediction: float = BOO
     return Recipe(f"{_env_name(env_id)} joint model ({term}), seed {seed}", "joint", config, warm)
 
 
-SPARSE_INDUCING = 200        # M of the sparse joint model (at most a quarter of its transitions)
 
 
-def sparse_joint_recipe(env_id: str, budget: Budget, seed: int, svgp_scale: str = "all") -> Recipe:
+def sparse_joint_recipe(env_id: str, budget: Budget, seed: int, svgp_scale: str = "batch",
+                        inducing: int | None = None) -> Recipe:
     """The book's joint model of ``seed`` (:func:`joint_recipe`: the prediction term, the warm start,
     the sequences) with a sparse GP in place of the subset-of-data MLL (beyond the thesis, its
-    Chapter 6's first proposal): M = ``SPARSE_INDUCING`` inducing inputs (a quarter of the
-    transitions at most), the SVGP bound on every minibatch, and all training transitions as the
-    evidence of its collapsed posterior. ``svgp_scale``: the bound's weight, "all" (the bound of all
+    Chapter 6's first proposal): M inducing inputs, the SVGP bound on every minibatch, and all
+    training transitions as the evidence of its collapsed posterior. ``svgp_scale``: the bound's weight, "all" (the bound of all
     the transitions) or "batch" (B/T of it, the weight the subset-of-data term has;
-    ``latent_training.JointConfig``)."""
+    ``latent_training.JointConfig``). ``inducing``: M, by default half of ``gp_evidence``: half as
+    many kernel centres as the book's model has evidence transitions, so its predictions cost half."""
     book = joint_recipe(env_id, budget, seed)
     N = budget.joint_sequences * budget.joint_transitions
-    changes = {"evidence": N, "inducing": min(SPARSE_INDUCING, N // 4), "svgp_scale": svgp_scale}
+    M = budget.gp_evidence // 2 if inducing is None else inducing
+    changes = {"evidence": N, "inducing": M, "svgp_scale": svgp_scale}
     sparse = training_config(book).replace(**changes)                # validated as the training will
     config = {"env_id": env_id, "data": book.config["data"], **sparse.fields()}
-    weight = "" if svgp_scale == "all" else ", at a minibatch's weight"
-    return Recipe(f"{_env_name(env_id)} joint model (sparse GP, SVGP bound{weight}), seed {seed}", "joint",
+    weight = "" if svgp_scale == "batch" else ", at the full bound's weight"
+    return Recipe(f"{_env_name(env_id)} joint model (sparse GP, M = {M}{weight}), seed {seed}", "joint",
                   config, book.init_from)
 
 

@@ -211,6 +211,12 @@ class SparseGP(GP):
         return torch.tril(self.q_sqrt)                                       # (E, M, M) S
 
     @torch.no_grad()
+    def place_inducing(self, seed: int = 0) -> None:
+        """Move the inducing inputs to k-means centres of the current training inputs (e.g. after
+        an encoder has moved the latent states they summarise)."""
+        self.inducing_x.copy_(kmeans(self.train_x, self.n_inducing, seed=seed))
+
+    @torch.no_grad()
     def set_optimal_variational(self) -> None:
         """Set q(v) to the optimum of the collapsed bound on the current data (then ``elbo`` on
         all N points equals ``log_marginal_likelihood``)."""
@@ -236,6 +242,15 @@ class SparseGP(GP):
         kl = 0.5 * (S.square().sum((-2, -1)) + m.square().sum(-1) - M
                     - 2 * torch.log(S.diagonal(dim1=-2, dim2=-1).abs()).sum(-1))
         return n_total / x.shape[0] * expected.sum(-1) - kl
+
+    def variational_mean(self, x: torch.Tensor) -> torch.Tensor:
+        """The mean of q(u)'s predictive at x (b, D), mu(x) + K(x, Z) L^-T m: (b, E), differentiable,
+        without the O(M^3) variance matrix of :meth:`variational_posterior`."""
+        x = x.to(self.train_x.dtype)
+        L = self._kuu_factor()
+        alpha = torch.linalg.solve_triangular(L.mT, self.q_mean.unsqueeze(-1), upper=True)   # (E, M, 1)
+        Ks = rbf(self.inducing_x, x, self.lengthscale, self.outputscale)               # (E, M, b)
+        return self.prior_mean(x) + (Ks * alpha).sum(-2).mT
 
     def variational_posterior(self) -> SparsePosterior:
         """The posterior of the current q(v) (differentiable)."""

@@ -1,6 +1,7 @@
 """The sparse GP (SGPR's collapsed bound, SVGP's minibatch bound) against the exact GP, a dense
 numpy transliteration of the bound and the predictive, Monte-Carlo moments, and the seam that
 lets GP dynamics and the joint model use it."""
+import copy
 import math
 
 import numpy as np
@@ -85,8 +86,8 @@ def test_with_the_data_as_inducing_inputs_it_is_the_exact_gp():
 
 def test_the_bound_is_below_the_exact_mll_and_rises_with_m():
     X, Y, hyper = data(2, N=80)
-    exact = float(GP(X, Y, **hyper).log_marginal_likelihood().sum())
-    bounds = [float(SparseGP(X, Y, X[:m], **hyper).log_marginal_likelihood().sum()) for m in (5, 20, 80)]
+    exact = float(GP(X, Y, **hyper).log_marginal_likelihood().sum().detach())
+    bounds = [float(SparseGP(X, Y, X[:m], **hyper).log_marginal_likelihood().sum().detach()) for m in (5, 20, 80)]
     assert bounds[0] < bounds[1] < bounds[2] <= exact + 1e-6
 
 
@@ -107,7 +108,7 @@ def test_gradients_of_the_bound_by_finite_differences():
             h = 1e-6
             up = [v.clone() for v in values]; up[i].view(-1)[j] += h
             down = [v.clone() for v in values]; down[i].view(-1)[j] -= h
-            fd = (float(bound(*up)) - float(bound(*down))) / (2 * h)
+            fd = (float(bound(*up).detach()) - float(bound(*down).detach())) / (2 * h)
             assert abs(fd - float(g.view(-1)[j])) < 1e-5 * max(1.0, abs(fd)), (i, j, fd, float(g.view(-1)[j]))
 
 
@@ -124,6 +125,8 @@ def test_svgp_bound_at_the_optimal_q_is_the_collapsed_bound_and_minibatches_are_
         torch.testing.assert_close(batches.mean(0), full, rtol=1e-10, atol=1e-8)
         p_opt, p_q = sgp.posterior(), sgp.variational_posterior()
     assert isinstance(p_opt, SparsePosterior)
+    with torch.no_grad():
+        torch.testing.assert_close(sgp.variational_mean(X[:5]), p_q.predict(X[:5])[0], rtol=1e-9, atol=1e-11)
     torch.testing.assert_close(p_q.alpha, p_opt.alpha, rtol=1e-8, atol=1e-10)
     torch.testing.assert_close(p_q.C, p_opt.C, rtol=1e-8, atol=1e-10)
 
@@ -216,3 +219,67 @@ def test_joint_config_refuses_a_bad_inducing_count_and_keeps_the_exact_keys():
             base.replace(inducing=bad)
     with pytest.raises(ValueError, match="MLL objective"):
         base.replace(inducing=10, objective="kl", probabilistic=True)
+    assert base.replace(inducing=20, svgp_scale="batch").fields()["svgp_scale"] == "batch"
+    assert "svgp_scale" not in base.replace(inducing=20).fields()
+    with pytest.raises(ValueError, match="svgp_scale must be one of"):
+        base.replace(inducing=20, svgp_scale="half")
+    with pytest.raises(ValueError, match="set inducing > 0"):
+        base.replace(svgp_scale="batch")
+
+
+def test_the_joint_objective_takes_the_svgp_bound_and_its_weight():
+    from lgp_minimal.latent_model import LatentGPDynamics
+    from lgp_minimal.nets import Decoder, Encoder
+    from lgp_minimal.objectives import mll_objective
+
+    torch.manual_seed(0)
+    J, A, B, T = 2, 1, 8, 40
+    gpd = GPDynamics(J, A, gp_factory=SparseGP.factory(4))
+    gpd.set_data(torch.randn(12, J), torch.randn(12, A), torch.randn(12, J))
+    model = LatentGPDynamics(Encoder(J, probabilistic=False, width=4), Decoder(J, width=4), gpd)
+    g = torch.Generator().manual_seed(0)
+    obs, nxt, actions = torch.rand(B, 6, 64, 64, generator=g), torch.rand(B, 6, 64, 64, generator=g), torch.randn(B, A, generator=g)
+    full = mll_objective(model, obs, actions, nxt, n_total=T)
+    with torch.no_grad():
+        s, s2 = model.encoder(obs), model.encoder(nxt)
+        x = torch.cat([s, actions], -1)
+        torch.testing.assert_close(full["mll"], gpd.gp.elbo(x, s2, T))              # term III
+    batch = mll_objective(model, obs, actions, nxt, n_total=T, svgp_scale="batch")
+    torch.testing.assert_close(batch["mll"], full["mll"] * B / T)
+    batch["loss"].backward()
+    for p in (gpd.gp.inducing_x, gpd.gp.q_mean, gpd.gp.q_sqrt, gpd.gp.raw_lengthscale,
+              *model.encoder.parameters()):
+        assert p.grad is not None and bool(torch.isfinite(p.grad).all())
+    predicted = mll_objective(model, obs, actions, nxt, n_total=T, prediction=1.0)
+    exact = copy.deepcopy(model)                        # the prediction term is the exact GP's, unchanged
+    exact.gp_dynamics.gp = GP(gpd.gp.train_x, gpd.gp.train_y, mean=IdentityMean(J), noise_bound=1e-4)
+    exact.gp_dynamics.gp.load_state_dict({k: v for k, v in gpd.gp.state_dict().items()
+                                          if k in exact.gp_dynamics.gp.state_dict()})
+    torch.testing.assert_close(mll_objective(exact, obs, actions, nxt, n_total=T, prediction=1.0)["prediction"],
+                               predicted["prediction"])
+    with pytest.raises(ValueError, match="svgp_scale must be"):
+        mll_objective(model, obs, actions, nxt, n_total=T, svgp_scale="some")
+
+
+def test_a_tiny_sparse_joint_run_trains_stores_and_reloads(tmp_path):
+    from lgp_minimal.data import collect_rollouts
+    from lgp_minimal.latent_training import train_joint
+
+    train, val = collect_rollouts("lgp/Pendulum-v0", 6, 8, seed=3, cache=False, progress=False).split(4, 2)
+    config = JointConfig(epochs=2, batch_size=16, evidence=32, width=4, inducing=6, svgp_scale="batch")
+    model, history = train_joint("lgp/Pendulum-v0", train, val, config, progress=False,
+                                 checkpoint=tmp_path / "sparse.pt")
+    gp = model.gp_dynamics.gp
+    assert isinstance(gp, SparseGP) and gp.n_inducing == 6 and gp.train_x.shape == (32, 4)
+    assert np.all(np.isfinite(history["val_one_step"]))
+    with torch.no_grad():                  # its q(u) is the collapsed optimum on the evidence
+        torch.testing.assert_close(gp.variational_posterior().alpha, gp.posterior().alpha, rtol=1e-6, atol=1e-8)
+    resumed, again = train_joint("lgp/Pendulum-v0", train, val, config, progress=False, checkpoint=tmp_path / "sparse.pt")
+    np.testing.assert_array_equal(again["loss"], history["loss"])
+    from lgp_minimal.trained_models import _gp_from_state
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    reloaded = _gp_from_state({}, state, "gp_dynamics.")
+    reloaded.load_state_dict({k[len("gp_dynamics."):]: v for k, v in state.items() if k.startswith("gp_dynamics.")})
+    x = torch.randn(5, 4, dtype=torch.float64)
+    torch.testing.assert_close(reloaded.predict_mean(x[:, :3], x[:, 3:]), model.gp_dynamics.predict_mean(x[:, :3], x[:, 3:]),
+                               rtol=0, atol=0)
