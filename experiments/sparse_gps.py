@@ -3,15 +3,17 @@ planning through moment matching at the same cost per action.
 
 1. Error against cost. On random Pendulum rollouts of ``dynamics_length`` steps, 4.5 times
    ``gp_evidence`` transitions (60 x 75 = 4500 at ``cpu``), Section 5.6's GP dynamics model is fitted (Adam 0.1, the
-   priors and penalty, ``dynamics_iterations`` steps) five times as an exact GP on a random subset of
+   priors and penalty, ``dynamics_iterations`` steps) four times as an exact GP on a random subset of
    n transitions (subset of data, SoD) and five times as a sparse GP on all of them with M inducing
    inputs (the collapsed bound, SGPR); each row records the fit's seconds and the one-step RMSE on
-   10 further rollouts. n and M scale with ``gp_evidence``: n = 1/8 .. 2 times it, M = 2.5 .. 30 %.
+   10 further rollouts. n and M scale with ``gp_evidence``: n = 1/8 .. 1 times it, M = 2.5 .. 30 %.
 2. Moment matching in the MPC loop (as ``moment_matching_control.py``: J = ``mm_candidates``,
-   I = ``mm_iterations``, K = J / 10). One swing-up plans through an exact GP on a random subset
-   of ``mm_planning_evidence`` transitions of the physical GP's data with its hyperparameters
-   (what chapter 5.8 does), one through a sparse GP with as many inducing inputs fitted on all the
-   transitions: the same cost per action. One CEM action of the exact GP on all its data is timed.
+   I = ``mm_iterations``, K = J / 10). One swing-up plans through a sparse GP with
+   ``mm_planning_evidence`` inducing inputs fitted on all the physical GP's transitions; the same
+   episode through an exact GP on a random subset of as many of them with the physical GP's
+   hyperparameters is ``moment_matching_control.py``'s (chapter 5.8's). Side by side, from the
+   hanging start, one CEM action of each, and of the exact GP on all its transitions (too slow for
+   an episode), are timed.
 
 Every fit and episode runs with the torch threads the machine gives. Writes
 ``experiments/results/sparse_gps.json``, which chapter 6.1 renders.
@@ -39,7 +41,7 @@ from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import observed_reward
 
 PENDULUM = "lgp/Pendulum-v0"
-SOD_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0)          # n / gp_evidence
+SOD_SCALES = (0.125, 0.25, 0.5, 1.0)               # n / gp_evidence
 INDUCING_SCALES = (0.025, 0.05, 0.1, 0.2, 0.3)     # M / gp_evidence
 DATA_SCALE = 4.5                                   # transitions / gp_evidence (4500 at cpu)
 
@@ -84,26 +86,27 @@ def planning_rows(budget) -> list[dict]:
     fit_s = time.perf_counter() - t0
     config = moment_matching_cem_config(budget)
     label = f"J={config.candidates}, I={config.iterations}, K={config.elites}"
-    rows = []
-    for name, model, size in (("exact GP, subset of data", subset, f"N = {n} of {len(S)}"),
-                              ("sparse GP", sparse, f"M = {n}, all {len(S)}, fit {fit_s:.1f} s")):
-        run = mpc_episode(env, model, reward, budget.control_steps, config, propagation=MomentMatching(),
-                          seed=0, progress=False)
-        per_action = float(np.median(run["plan_time_s"]))
-        rows.append({"quantity": f"moment matching, {name}: return over {budget.control_steps} steps",
-                     "value": run["return"], "note": f"{label}, {size}; {per_action:.3f} s per action (median)",
-                     "data": {"model": name, "per_action_s": per_action, "return": run["return"],
-                              "one_step_rmse": model.one_step_rmse(S, A, S2)}})
-        print(rows[-1]["quantity"], f"{run['return']:.2f}", rows[-1]["note"], flush=True)
-    # one CEM action through the exact GP on all its transitions (too slow for a whole episode)
+    run = mpc_episode(env, sparse, reward, budget.control_steps, config, propagation=MomentMatching(),
+                      seed=0, progress=False)
+    rows = [{"quantity": f"moment matching, sparse GP: return over {budget.control_steps} steps",
+             "value": run["return"],
+             "note": f"{label}, M = {n}, all {len(S)}, fit {fit_s:.1f} s; "
+                     f"{float(np.median(run['plan_time_s'])):.3f} s per action (median)",
+             "data": {"model": "sparse GP", "return": run["return"],
+                      "per_action_s": float(np.median(run["plan_time_s"]))}}]
+    print(rows[-1]["quantity"], f"{run['return']:.2f}", rows[-1]["note"], flush=True)
+    # one CEM action of each planner from the hanging start, side by side
     belief = torch.as_tensor(env.unwrapped.observe(np.array([np.pi, 0.0]))[None], dtype=torch.float64)[0]
-    t0 = time.perf_counter()
-    cem(lambda a: MomentMatching().returns(physical, reward, belief, a), config, 1, (-2.0, 2.0), seed=0)
-    seconds = time.perf_counter() - t0
-    rows.append({"quantity": f"moment matching, exact GP on all {len(S)}: seconds per action",
-                 "value": seconds, "note": f"{label}; one action from the hanging state",
-                 "data": {"model": "exact GP, all data", "per_action_s": seconds}})
-    print(rows[-1]["quantity"], f"{seconds:.2f}", flush=True)
+    for name, model, size in (("exact GP, subset of data", subset, f"N = {n} of {len(S)}"),
+                              ("sparse GP", sparse, f"M = {n}, all {len(S)}"),
+                              ("exact GP, all data", physical, f"N = {len(S)}")):
+        t0 = time.perf_counter()
+        cem(lambda a: MomentMatching().returns(model, reward, belief, a), config, 1, (-2.0, 2.0), seed=0)
+        seconds = time.perf_counter() - t0
+        rows.append({"quantity": f"moment matching, {name}: seconds for one action", "value": seconds,
+                     "note": f"{label}, {size}; from the hanging start",
+                     "data": {"model": name, "one_action_s": seconds, "size": size}})
+        print(rows[-1]["quantity"], f"{seconds:.2f}", flush=True)
     return rows
 
 
