@@ -204,6 +204,7 @@ def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool =
 
 # ----- stored form -------------------------------------------------------------------------------
 _UNSTORED = ("epoch_time_s",)      # wall-clock times: in the manifest, so that files reproduce
+VARIATIONAL = ("gp.q_mean", "gp.q_sqrt")   # a sparse GP's q(u), recomputed on loading
 
 
 def to_payload(recipe: Recipe, model: torch.nn.Module, history: dict) -> dict:
@@ -221,7 +222,10 @@ def to_payload(recipe: Recipe, model: torch.nn.Module, history: dict) -> dict:
         else:
             extra[k] = v.item() if isinstance(v, np.generic) else v
     stored = model.gp_dynamics if recipe.kind in ("separate", "refit") else model
-    state = {k: v.detach().cpu().clone() for k, v in stored.state_dict().items()}
+    # a sparse GP's q(u) is the collapsed optimum on its evidence (``train_joint`` ends with it):
+    # left out (M x M per output) and computed again on loading
+    state = {k: v.detach().cpu().clone() for k, v in stored.state_dict().items()
+             if not k.endswith(VARIATIONAL)}
     return {"key": recipe.key, "name": recipe.name, "kind": recipe.kind, "state": state,
             "history": arrays, **extra}
 
@@ -246,7 +250,10 @@ def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = Tr
         gp = _gp_from_state({}, state, "gp_dynamics.")
         model = new_latent_model(c["env_id"], gp.action_dim, c["width"], c["probabilistic"])
         model.gp_dynamics = gp
-        model.load_state_dict(state)
+        unstored = {k: v for k, v in model.state_dict().items() if k.endswith(VARIATIONAL) and k not in state}
+        model.load_state_dict({**unstored, **state})
+        if unstored:
+            gp.gp.set_optimal_variational()
     elif recipe.kind == "physical_gp":
         model = _gp_from_state(c, state)
         model.load_state_dict(state)

@@ -283,3 +283,20 @@ def test_a_tiny_sparse_joint_run_trains_stores_and_reloads(tmp_path):
     x = torch.randn(5, 4, dtype=torch.float64)
     torch.testing.assert_close(reloaded.predict_mean(x[:, :3], x[:, 3:]), model.gp_dynamics.predict_mean(x[:, :3], x[:, 3:]),
                                rtol=0, atol=0)
+
+
+def test_a_stored_sparse_joint_model_leaves_q_out_and_gets_it_back_exactly():
+    from lgp_minimal.data import collect_rollouts
+    from lgp_minimal.latent_training import train_joint
+    from lgp_minimal.recipes import Recipe
+    from lgp_minimal.trained_models import from_payload, to_payload
+
+    train, val = collect_rollouts("lgp/Pendulum-v0", 6, 8, seed=4, cache=False, progress=False).split(4, 2)
+    config = JointConfig(epochs=1, batch_size=16, evidence=32, width=4, inducing=6, svgp_scale="batch")
+    model, history = train_joint("lgp/Pendulum-v0", train, val, config, progress=False)
+    recipe = Recipe("tiny sparse joint model", "joint", {"env_id": "lgp/Pendulum-v0", **config.fields()})
+    payload = to_payload(recipe, model, history)
+    assert not any(k.endswith(("q_mean", "q_sqrt")) for k in payload["state"])    # M x M per output
+    loaded, _ = from_payload(recipe, payload)
+    for name in ("q_mean", "q_sqrt", "inducing_x"):
+        assert torch.equal(getattr(loaded.gp_dynamics.gp, name), getattr(model.gp_dynamics.gp, name))
