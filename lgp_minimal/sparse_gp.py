@@ -194,11 +194,17 @@ class SparseGP(GP):
     def mll_terms(self) -> dict[str, torch.Tensor]:
         return self.bound_terms()
 
-    def _new_posterior(self) -> SparsePosterior:
-        """The collapsed bound's optimal q(u) given the data: m = L_B^-T c, S S^T = B^-1."""
+    def _optimal_q(self):
+        """The collapsed bound's optimal q(v) given the data: L, its mean m = L_B^-T c (E, M) and
+        covariance S S^T = B^-1 (E, M, M)."""
         L, _, LB, c, _ = self._collapsed()
         m = torch.linalg.solve_triangular(LB.mT, c.unsqueeze(-1), upper=True).squeeze(-1)
-        return whitened_posterior(self._inducing_now(), L, m, torch.cholesky_inverse(LB), self.lengthscale,
+        return L, m, torch.cholesky_inverse(LB)
+
+    def _new_posterior(self) -> SparsePosterior:
+        """The posterior of the collapsed bound's optimal q(u) given the data."""
+        L, m, P = self._optimal_q()
+        return whitened_posterior(self._inducing_now(), L, m, P, self.lengthscale,
                                   self.outputscale, self.noise, self.mean)
 
     def _inducing_now(self) -> torch.Tensor:
@@ -220,9 +226,9 @@ class SparseGP(GP):
     def set_optimal_variational(self) -> None:
         """Set q(v) to the optimum of the collapsed bound on the current data (then ``elbo`` on
         all N points equals ``log_marginal_likelihood``)."""
-        L, _, LB, c, _ = self._collapsed()
-        self.q_mean.copy_(torch.linalg.solve_triangular(LB.mT, c.unsqueeze(-1), upper=True).squeeze(-1))
-        self.q_sqrt.copy_(torch.linalg.cholesky(torch.cholesky_inverse(LB)))
+        _, m, P = self._optimal_q()
+        self.q_mean.copy_(m)
+        self.q_sqrt.copy_(torch.linalg.cholesky(P))
 
     def elbo(self, x: torch.Tensor, y: torch.Tensor, n_total: int) -> torch.Tensor:
         """The SVGP bound of a batch x (b, D), y (b, E) drawn from N = ``n_total`` points, with
