@@ -34,8 +34,9 @@ import lgp_minimal.envs  # noqa: F401
 from lgp_minimal import get_budget, get_device
 from lgp_minimal.autoencoders import Autoencoder, train_autoencoder
 from lgp_minimal.latent_training import train_joint
-from lgp_minimal.recipes import joint_config, joint_data, representation_data
-from lgp_minimal.representation import LATENT_DIMS, VARIANTS
+from lgp_minimal.recipes import THESIS_SYSTEMS, joint_config, joint_data, representation_data
+from lgp_minimal import envs
+from lgp_minimal.representation import VARIANTS
 
 PENDULUM = "lgp/Pendulum-v0"
 
@@ -51,7 +52,7 @@ def autoencoder_epoch(budget, device, fraction: float, epochs: int):
     n = min(len(train), max(budget.ae_batch_size, round(fraction * len(train))))
     n_val = max(1, round(len(val) * n / len(train)))
     torch.manual_seed(0)
-    model = Autoencoder(LATENT_DIMS[PENDULUM], variational=False, width=budget.ae_width)
+    model = Autoencoder(envs.system(PENDULUM).latent_dim, variational=False, width=budget.ae_width)
     h = train_autoencoder(model, train[:n], val[:n_val], epochs=epochs, batch_size=budget.ae_batch_size,
                           device=device, progress=False)
     return _epoch_time(h) * len(train) / n, model
@@ -88,7 +89,7 @@ def main():
     t0 = time.perf_counter()
     ae, autoencoder = autoencoder_epoch(budget, device, args.fraction, args.epochs)
     joint = joint_epoch(budget, device, args.fraction, args.epochs, autoencoder)
-    n_ae = len(VARIANTS) * len(LATENT_DIMS) * len(budget.ae_seeds)
+    n_ae = len(VARIANTS) * len(THESIS_SYSTEMS) * len(budget.ae_seeds)
     n_joint = len(budget.joint_seeds) + 2
     ae_h, joint_h = ae * budget.ae_epochs / 3600, joint * budget.joint_epochs / 3600
     print(f"autoencoder (width {budget.ae_width}, batch {budget.ae_batch_size}): {ae:8.2f} s per epoch, "

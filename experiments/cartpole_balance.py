@@ -47,14 +47,14 @@ from lgp_minimal.envs import angle_normalize  # (importing envs registers the en
 from lgp_minimal import get_device
 from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent
 from lgp_minimal.control import mpc_episode, on_policy_mpc
-from lgp_minimal.latent_training import ACTION_REPEAT
+from lgp_minimal import envs
 from lgp_minimal.recipes import MOTION_WEIGHT, Recipe, cem_config, joint_recipe, physical_gp_recipe
 from lgp_minimal.results import run_experiment
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
 
 CARTPOLE = "lgp/CartPole-v0"
-REPEAT = ACTION_REPEAT[CARTPOLE]
+REPEAT = envs.system(CARTPOLE).action_repeat
 STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
 THESIS_SEQUENCES = 500                               # the thesis's training sequences (Section 5.7.2)
 # The AE's lambda scaled to the joint objective's Gaussian likelihood. Per pixel and per logit l of
@@ -67,14 +67,16 @@ JOINT_MOTION_WEIGHT = MOTION_WEIGHT / 4
 
 
 def lever_recipes(budget) -> dict[str, Recipe]:
-    """The joint models of the levers: the first joint recipe with one change each."""
+    """The joint models of the levers: the first joint recipe with one change each. The sequences'
+    lever has the thesis's 500 (``cpu``: 5 times its 100; ``ci``, a smoke test, 5 times its own)."""
     base = joint_recipe(CARTPOLE, budget, budget.joint_seeds[0])
     data = base.config["data"]
-    scale = THESIS_SEQUENCES / data["split"][0]
-    more = {**data, "split": [THESIS_SEQUENCES, *data["split"][1:]]}
+    n = min(THESIS_SEQUENCES, 5 * data["split"][0])
+    scale = n / data["split"][0]
+    more = {**data, "split": [n, *data["split"][1:]]}
     sequences = {"data": more, "epochs": max(1, round(base.config["epochs"] / scale))}
-    changes = {"motion term": {"motion": MOTION_WEIGHT}, f"{THESIS_SEQUENCES} sequences": sequences,
-               f"motion term (lambda {JOINT_MOTION_WEIGHT:g}) and {THESIS_SEQUENCES} sequences":
+    changes = {"motion term": {"motion": MOTION_WEIGHT}, f"{n} sequences": sequences,
+               f"motion term (lambda {JOINT_MOTION_WEIGHT:g}) and {n} sequences":
                    {"motion": JOINT_MOTION_WEIGHT, **sequences}}
     return {lever: Recipe(f"{base.name}, {lever}", "joint", {**base.config, **change}, base.init_from)
             for lever, change in changes.items()}

@@ -8,10 +8,12 @@ chapter map):
   ``objectives``, ``metrics``;
 - models: ``dynamics`` (GP dynamics on states), ``latent_model`` (encoder, latent GP dynamics,
   decoder), ``latent_training``, ``representation``, ``true_dynamics``;
-- planning: ``planning`` (CEM), ``control`` (reward model, MPC), ``agents``;
-- world: ``envs``, ``rendering``, ``data``;
+- planning: ``planning`` (CEM), ``control`` (reward model, MPC), ``agents``, ``swing_up`` and
+  ``transfer`` (the studies of Sections 5.8 and 5.9, and of any registered system);
+- world: ``envs`` (the systems and their registry), ``rendering``, ``data``;
 - artefacts: ``budget``, ``recipes`` (a budget's models and settings), ``trained_models``,
-  ``store``, ``checkpoint``, ``files``, ``results``, ``progress``;
+  ``model_kinds`` (how each kind of recipe trains and loads), ``stored_form``, ``store``,
+  ``checkpoint``, ``files``, ``results``, ``provenance``, ``progress``;
 - ``testing``: shared test helpers, for the tests and for extending the library;
 - ``teaching``: the book build, the offline site, the chapters' figure helpers, the exercises and
   grading; no module above imports it (only the CLI, ``__main__``).

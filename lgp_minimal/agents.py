@@ -3,14 +3,16 @@
 Chapter 5.8 and the control experiments (``experiments/``) compare agents that differ only in the
 model they plan with; this module builds them the same way everywhere:
 
-- ``run_episodes``: ``episodes`` MPC episodes from the hanging start with the budget's CEM sizes
+- ``run_episodes``: ``episodes`` MPC episodes from the task's start (hanging) with the budget's CEM sizes
   (``recipes.cem_config``) and float32 mean propagation, episode e with seed e (the start's noise
   and the planner's samples), and ``returns_summary`` of them (mean, std, returns);
 - ``latent_agent``: the joint model of a Section 5.7 recipe (from the book's store, the cache
   or trained) with the thesis's reward MLP fitted on the encodings of its training sequences
   (Section 5.8), with Section 5.3's read-out of the physical state from its latent state
-  (``LatentAgent.readout``), and ``hold_angle``: where an episode holds the pendulum (degrees
-  from upright, the mean over its last 20 steps);
+  (``LatentAgent.readout``);
+- episode summaries: ``first_up`` (the first step within 30 degrees of upright) and
+  ``hold_angle`` (where an episode holds the pendulum, the mean of its last 20 steps' degrees
+  from upright), both from the environment's ``goal_angle`` that ``mpc_episode`` records;
 - ``on_policy_agent``: a latent agent after Chapter 6's on-policy rounds (its own episodes added
   to the GP's evidence and the reward model's data).
 """
@@ -55,10 +57,25 @@ def returns_summary(runs: list[dict]) -> tuple[float, float, np.ndarray]:
     return float(returns.mean()), float(returns.std()), returns
 
 
+def goal_angles(run: dict) -> np.ndarray:
+    """An episode's degrees from the goal posture per state: its ``goal_angle`` (``mpc_episode``
+    records the environment's), else the wrapped angle of the states' first column (a pendulum's)."""
+    if "goal_angle" in run:
+        return np.asarray(run["goal_angle"])
+    return np.degrees(np.angle(np.exp(1j * np.asarray(run["states"])[:, 0])))
+
+
+def first_up(run: dict, degrees: float = 30.0) -> int | None:
+    """The first step at which an episode's pendulum (or system) is within ``degrees`` of upright
+    (:func:`goal_angles`; None if never)."""
+    near = np.flatnonzero(np.abs(goal_angles(run)) < degrees)
+    return int(near[0]) if len(near) else None
+
+
 def hold_angle(run: dict, last: int = 20) -> float:
-    """Degrees from upright at which an episode holds the pendulum: the mean wrapped angle of its
-    last ``last`` steps."""
-    return float(np.degrees(np.angle(np.exp(1j * run["states"][-last:, 0]))).mean())
+    """Degrees from upright at which an episode holds the pendulum (or the system its goal
+    posture): the mean wrapped angle of its last ``last`` steps (:func:`goal_angles`)."""
+    return float(goal_angles(run)[-last:].mean())
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Autoencoders, VAEs and beta-VAEs (Sections 3.2.6-3.2.8) and their training (Section 5.5).
 
-Per observation o (6 x 64 x 64 values in [0, 1]) and latent size J:
+Per observation o (6 x 64 x 64 values in [0, 1]) and latent size S:
 
 - AE: z = mu(o) (no sampling), loss = BCE(o, dec(z)) summed over pixels (Eq. 3.2.5).
 - VAE / beta-VAE: z = mu + sigma * eps, eps ~ N(0, I) (the reparametrisation trick of Eq. 3.2.17),
@@ -50,7 +50,7 @@ def reparametrize(mean: torch.Tensor, logvar: torch.Tensor, generator=None) -> t
 
 
 def gaussian_kl(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
-    """KL(N(mean, diag exp(logvar)) || N(0, I)) per row: (B, J) -> (B,)."""
+    """KL(N(mean, diag exp(logvar)) || N(0, I)) per row: (B, S) -> (B,)."""
     return -0.5 * (1 + logvar - mean ** 2 - logvar.exp()).sum(-1)
 
 
@@ -111,7 +111,7 @@ class Autoencoder(nn.Module):
         return f"{name} + motion term" if self.motion else name
 
     def encode(self, obs: torch.Tensor) -> torch.Tensor:
-        """The latent state of each observation: the encoder's mean (B, J)."""
+        """The latent state of each observation: the encoder's mean (B, S)."""
         out = self.encoder(obs)
         return out[0] if self.variational else out
 
@@ -148,7 +148,7 @@ def in_batches(fn, obs: torch.Tensor, batch_size: int) -> torch.Tensor:
 
 
 def encode(model: Autoencoder, obs, batch_size: int = 256) -> np.ndarray:
-    """Latent means of many observations (N, 6, 64, 64) -> (N, J) numpy, in batches, no grad."""
+    """Latent means of many observations (N, 6, 64, 64) -> (N, S) numpy, in batches, no grad."""
     model.eval()
     return in_batches(model.encode, as_observations(obs, "obs"), batch_size).numpy()
 

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from . import envs
 from .linalg import all_finite
 from .nets import RewardMLP
 from .planning import CEMConfig, cem, sigma_point_expectation
@@ -161,13 +162,14 @@ class MomentMatching:
 
 
 def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagation=None,
-                start="hanging", seed: int = 0, action_repeat: int = 1,
+                start: str | None = None, seed: int = 0, action_repeat: int = 1,
                 progress: bool = True) -> dict:
     """Closed-loop control (Section 4.7.3): re-plan with CEM at every step, apply the first action.
 
     Args:
         env: an ``lgp`` environment (``gymnasium.make(...)``); it is reset with ``start`` (a start
-            name or a physical state).
+            name or a physical state; default its class's ``task_start``: hanging for the
+            Pendulum, CartPole and Acrobot).
         model: in its own state space, with ``predict_mean(states, actions, dtype=None)`` and
             ``belief(observed_states (T, S), frames (T + 1, H, W, 3)) -> (T, S)``, which says what
             the model's state is: ``GPDynamics`` and ``true_dynamics.TrueDynamics`` take the
@@ -187,6 +189,7 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
         | Key             | Shape             | Description                                        |
         |-----------------|-------------------|----------------------------------------------------|
         | ``states``      | (steps + 1, P)    | the physical states visited                        |
+        | ``goal_angle``  | (steps + 1,)      | their degrees from the goal (``env.goal_angle``)   |
         | ``frames``      | (steps + 2, H, W, 3) | the frames seen (frame 0 is i_{-1})             |
         | ``actions``     | (steps, A)        | the actions applied                                |
         | ``rewards``     | (steps,)          | the environment's rewards (summed over repeats)    |
@@ -203,7 +206,8 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
                         f"MeanPropagation() or MomentMatching()), got {propagation!r}")
     if not (isinstance(action_repeat, int) and action_repeat >= 1) or steps < 1:
         raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
-    base = env.unwrapped
+    base = envs.unwrap(env)
+    start = base.task_start if start is None else start
     low, high = float(base.action_space.low[0]), float(base.action_space.high[0])
     A = base.action_space.shape[0]
     base.reset(seed=seed, options={"start": start} if isinstance(start, str) else {"state": start})
@@ -233,6 +237,7 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
             out[k].append(v)
     result = {k: np.asarray(v) for k, v in out.items()}
     result["states"] = np.asarray(states)
+    result["goal_angle"] = base.goal_angle(result["states"])
     result["frames"] = np.asarray(frames)
     result["return"] = float(result["rewards"].sum())
     return result

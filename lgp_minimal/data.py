@@ -160,15 +160,14 @@ def collect_rollouts(env_id: str, n_rollouts: int, length: int, seed: int, actio
     """Collect ``n_rollouts`` random-action rollouts of ``length`` steps (Section 5.2).
 
     Args:
-        env_id: "lgp/Pendulum-v0" or "lgp/CartPole-v0". seed: all randomness (resets, actions).
+        env_id: a registered system (``envs.SYSTEMS``: "lgp/Pendulum-v0", ...). seed: all randomness (resets, actions).
         action_repeat: each action is applied this many times and the rewards summed; the frames
             and states are recorded after each block (Section 5.7.2).
         pixel_noise: std of the Gaussian pixel noise of the observations (0.01, Section 5.2).
         cache: reuse / write the on-disk cache. start: the env's start option (default: its first).
         env_kwargs: passed to the environment (mass, invert_actions, frame_size, ...).
     """
-    if env_id not in envs.ENV_IDS:
-        raise ValueError(f"unknown env_id {env_id!r}; choose one of {list(envs.ENV_IDS)}")
+    envs.system(env_id)                                              # a registered system, or its error
     _check_count("n_rollouts", n_rollouts)
     _check_count("length", length)
     _check_count("action_repeat", action_repeat)

@@ -25,7 +25,7 @@ from .propagation import mean_propagation
 class LatentGPDynamics(nn.Module):
     """A latent GP dynamics model from images (Section 4.3, Fig. 4.2).
 
-    encoder: o_t (B, 6, 64, 64) -> s_t (B, J) (a ``nets.Encoder``; its mean when probabilistic);
+    encoder: o_t (B, 6, 64, 64) -> s_t (B, S) (a ``nets.Encoder``; its mean when probabilistic);
     gp_dynamics: the identity-mean ``GPDynamics`` on latent transitions (s_t, a_t) -> s_{t+1};
     decoder: s_t -> o_t (a ``nets.Decoder``).
 
@@ -46,7 +46,7 @@ class LatentGPDynamics(nn.Module):
         return self.encoder.latent_dim
 
     def encode(self, obs, batch_size: int = 256) -> torch.Tensor:
-        """Latent states (the encoder's mean) of observations (N, 6, 64, 64): (N, J), no grad."""
+        """Latent states (the encoder's mean) of observations (N, 6, 64, 64): (N, S), no grad."""
         def mean(o):
             out = self.encoder(o)
             return out[0] if isinstance(out, tuple) else out
@@ -55,20 +55,20 @@ class LatentGPDynamics(nn.Module):
 
     def encode_rollouts(self, rollouts) -> torch.Tensor:
         """Encodings of the observations o_0 .. o_{T-1} of ``rollouts`` (n, T + 1, 6, 64, 64), the
-        states at which its actions were taken and its rewards received: (n * T, J), in the order
+        states at which its actions were taken and its rewards received: (n * T, S), in the order
         of ``rollouts.actions.reshape(-1, A)`` and ``rollouts.rewards.reshape(-1)``."""
         obs = torch.as_tensor(rollouts.observations)[:, :-1]
         return self.encode(obs.reshape(-1, *obs.shape[2:]))
 
     def decode(self, states, batch_size: int = 256) -> torch.Tensor:
-        """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, J), no grad."""
+        """Observations (N, 6, 64, 64) in [0, 1] from latent states (N, S), no grad."""
         self.decoder.eval()
         states = torch.as_tensor(states).to(self.decoder.linear.weight.dtype)
         return in_batches(self.decoder, states, batch_size)
 
     def belief(self, observed_states, frames) -> torch.Tensor:
         """The latent states at T time points from the frames seen, (T + 1, H, W, 3) uint8 (frame
-        t and t + 1 make observation o_t, Section 5.2): their encodings (T, J), float64. The
+        t and t + 1 make observation o_t, Section 5.2): their encodings (T, S), float64. The
         observed physical states are not used: the agent sees only images."""
         obs = stack_frames(np.asarray(frames)[None].astype(np.float32) / 255.0)[0]  # (T, 6, H, W)
         return self.encode(torch.from_numpy(obs)).to(torch.float64)
@@ -95,8 +95,8 @@ class LatentGPDynamics(nn.Module):
 
     def predict_observations(self, obs0, actions) -> tuple[torch.Tensor, torch.Tensor]:
         """From observations o_0 (B, 6, 64, 64) and actions (B, H, A): the predicted latent
-        states s_1..s_H (B, H, J) and their decoded observations (B, H, 6, 64, 64)."""
+        states s_1..s_H (B, H, S) and their decoded observations (B, H, 6, 64, 64)."""
         actions = torch.as_tensor(actions)
         latents = mean_propagation(self, self.encode(obs0), actions)
-        B, H, J = latents.shape
-        return latents, self.decode(latents.reshape(B * H, J)).reshape(B, H, *IMAGE_SHAPE)
+        B, H, S = latents.shape
+        return latents, self.decode(latents.reshape(B * H, S)).reshape(B, H, *IMAGE_SHAPE)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import envs
 from .checkpoint import checkpoint_path, cpu_state, load_checkpoint, save_checkpoint, state_fingerprint
 from .data import Rollouts, collect_rollouts, rollouts_fingerprint
 from .dynamics import GPDynamics, transitions
@@ -32,21 +33,20 @@ from .latent_model import LatentGPDynamics
 from .nets import Decoder, Encoder
 from .objectives import kl_objective, logistic_lr, mll_objective
 from .progress import tqdm
-from .representation import LATENT_DIMS
 from .sparse_gp import SparseGP
 
-ACTION_REPEAT = {"lgp/Pendulum-v0": 1, "lgp/CartPole-v0": 3}      # Section 5.7.2
 GP_LR = (1e-5, 0.05)                                               # eta0, eta* of Eq. (5.7.1)
 OBJECTIVES = {"mll": mll_objective, "kl": kl_objective}
 SVGP_SCALES = ("all", "batch")                                     # JointConfig.svgp_scale
 
 
-def joint_data(env_id: str, sequences: int, val: int, test: int, transitions: int, seed: int = 0,
-               progress: bool = True) -> tuple[Rollouts, Rollouts, Rollouts]:
+def collect_sequences(env_id: str, sequences: int, val: int, test: int, transitions: int, seed: int = 0,
+                      progress: bool = True) -> tuple[Rollouts, Rollouts, Rollouts]:
     """Train / validation / test sequences of ``transitions`` steps each (Section 5.7.2: 500 / 50 /
-    50 sequences of 30 at the thesis's budget), with the environment's action repeat."""
+    50 sequences of 30 at the thesis's budget), with the system's action repeat (``action_repeat``
+    of its class, ``envs.system``). ``recipes.joint_data`` gives the book's at a budget."""
     r = collect_rollouts(env_id, sequences + val + test, transitions, seed=seed,
-                         action_repeat=ACTION_REPEAT[env_id], progress=progress)
+                         action_repeat=envs.system(env_id).action_repeat, progress=progress)
     return r.split(sequences, val, test)
 
 
@@ -230,16 +230,16 @@ def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bo
     from Section 5.5, beyond the thesis; a Gaussian encoder's log-variance head is not copied into a
     Dirac encoder). ``inducing``: M > 0 makes its GP a ``SparseGP`` with M inducing inputs, which
     start at k-means centres (seeded by ``seed``) of its first evidence."""
-    J = LATENT_DIMS[env_id]
-    encoder = Encoder(J, probabilistic=probabilistic, width=width)
-    decoder = Decoder(J, width=width)
+    latent_dim = envs.system(env_id).latent_dim
+    encoder = Encoder(latent_dim, probabilistic=probabilistic, width=width)
+    decoder = Decoder(latent_dim, width=width)
     if init_from is not None:
         enc_state = {k: v for k, v in init_from.encoder.state_dict().items()
                      if k in encoder.state_dict() and v.shape == encoder.state_dict()[k].shape}
         encoder.load_state_dict(enc_state, strict=False)
         decoder.load_state_dict(init_from.decoder.state_dict())
     factory = SparseGP.factory(inducing, seed=seed) if inducing else None
-    return LatentGPDynamics(encoder, decoder, GPDynamics(J, action_dim, gp_factory=factory))
+    return LatentGPDynamics(encoder, decoder, GPDynamics(latent_dim, action_dim, gp_factory=factory))
 
 
 def checkpoint_settings(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig,
@@ -258,7 +258,7 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     """Section 5.7.2. Returns the model (best validation epoch, evidence set) and its history.
 
     Args:
-        train, val: sequences from :func:`joint_data`.
+        train, val: sequences from :func:`collect_sequences` (or ``recipes.joint_data``).
         config: the run's settings (:class:`JointConfig`).
         init_from: an ``Autoencoder`` to start the encoder and decoder from (beyond the thesis).
         checkpoint: file written after every epoch; if it exists, training resumes from it. It is

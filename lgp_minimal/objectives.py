@@ -71,7 +71,7 @@ def logistic_lr(t, eta0: float = 1e-5, eta_star: float = 0.05, turn_epoch: float
 
 def gaussian_entropy(logvar: torch.Tensor) -> torch.Tensor:
     """Differential entropy of N(mu, diag exp(logvar)) per row, Eq. (4.4.16):
-    h = J/2 log(2 pi e) + 1/2 sum_j log sigma_j^2; (B, J) -> (B,)."""
+    h = S/2 log(2 pi e) + 1/2 sum_j log sigma_j^2; (B, S) -> (B,)."""
     return 0.5 * logvar.shape[-1] * LOG_2PI_E + 0.5 * logvar.sum(-1)
 
 

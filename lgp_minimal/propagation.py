@@ -54,7 +54,7 @@ def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True)
     """
     gp = model.require_gp()
     m = torch.as_tensor(mean0, dtype=gp.train_x.dtype)
-    P = torch.as_tensor(cov0, dtype=gp.train_x.dtype)
+    Sigma = torch.as_tensor(cov0, dtype=gp.train_x.dtype)
     actions = torch.as_tensor(actions, dtype=gp.train_x.dtype)
     B, H, A = actions.shape
     S = m.shape[1]
@@ -62,9 +62,9 @@ def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True)
     for t in range(H):
         x_mean = torch.cat([m, actions[:, t]], -1)                             # (B, S + A)
         x_cov = m.new_zeros(B, S + A, S + A)
-        x_cov[:, :S, :S] = P
+        x_cov[:, :S, :S] = Sigma
         try:
-            m, P, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
+            m, Sigma, _ = moment_matching(gp, x_mean, x_cov, noise=noise)
         except ValueError as err:
             if t == 0:
                 raise
@@ -72,7 +72,7 @@ def moment_matching_propagation(model, mean0, cov0, actions, noise: bool = True)
                              f"step {t - 1}'s moments, which rounding made indefinite: use a "
                              f"float64 GP (this one is {gp.train_x.dtype}) or noise=True") from err
         means.append(m)
-        covs.append(P)
+        covs.append(Sigma)
     return torch.stack(means, 1), torch.stack(covs, 1)
 
 
@@ -88,17 +88,17 @@ def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: i
     |-----------|----------------|----------------------------------------------|
     | means     | (B, H, S)      | the particles' sample means of s_1 .. s_H    |
     | covs      | (B, H, S, S)   | their sample covariances                     |
-    | particles | (B, P, H, S)   | the P = ``n_samples`` particles themselves   |
+    | particles | (B, n, H, S)   | the n = ``n_samples`` particles themselves   |
     """
     gp = model.require_gp()
     g = torch.Generator().manual_seed(seed)
     m = torch.as_tensor(mean0, dtype=torch.float64)
-    P = torch.as_tensor(cov0, dtype=torch.float64)
+    Sigma = torch.as_tensor(cov0, dtype=torch.float64)
     actions = torch.as_tensor(actions, dtype=torch.float64)
     B, H, A = actions.shape
     S = m.shape[1]
-    L = torch.linalg.cholesky(P + 1e-12 * torch.eye(S, dtype=P.dtype))
-    s = m[:, None] + (L[:, None] @ torch.randn(B, n_samples, S, 1, generator=g, dtype=P.dtype)).squeeze(-1)
+    L = torch.linalg.cholesky(Sigma + 1e-12 * torch.eye(S, dtype=Sigma.dtype))
+    s = m[:, None] + (L[:, None] @ torch.randn(B, n_samples, S, 1, generator=g, dtype=Sigma.dtype)).squeeze(-1)
     particles = []
     with torch.no_grad():
         for t in range(H):
@@ -106,7 +106,7 @@ def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: i
             mu, var = gp.predict(torch.cat([s.reshape(-1, S), a], -1), noise=noise)
             s = (mu + var.sqrt() * torch.randn(mu.shape, generator=g, dtype=mu.dtype)).reshape(B, n_samples, S)
             particles.append(s)
-    particles = torch.stack(particles, 2)                                      # (B, P, H, S)
+    particles = torch.stack(particles, 2)                                      # (B, n, H, S)
     centred = particles - particles.mean(1, keepdim=True)
     covs = torch.einsum("bphi,bphj->bhij", centred, centred) / (n_samples - 1)
     return particles.mean(1), covs, particles

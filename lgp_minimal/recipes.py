@@ -26,19 +26,19 @@ import json
 import re
 from dataclasses import dataclass, field
 
-from . import store
+from . import envs, store
 from .budget import Budget
 from .data import DATA_VERSION, Rollouts, collect_rollouts
-from .latent_training import ACTION_REPEAT, JointConfig
+from .latent_training import JointConfig
 from .planning import CEMConfig
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
-from .representation import LATENT_DIMS, MOTION_VARIANTS, VARIANTS, RepresentationData
+from .representation import MOTION_VARIANTS, VARIANTS, RepresentationData
 
 MODEL_VERSION = 1            # bump when the training code changes the weights a recipe produces
 STORED_BUDGET = "cpu"        # the budget whose models ship in the store
 PENDULUM, CARTPOLE = "lgp/Pendulum-v0", "lgp/CartPole-v0"
-ENVS = (PENDULUM, CARTPOLE)
-JOINT_AUTOENCODER = {PENDULUM: "AE", CARTPOLE: "VAE"}     # Section 5.7.1's choice, also the warm start
+THESIS_SYSTEMS = (PENDULUM, CARTPOLE)     # the thesis's two; every other registered system gets system_recipes
+SNAPSHOT_SYSTEMS = (PENDULUM,)           # Figs. 5.4 / 5.5 show the Pendulum's latent spaces during training
 BOOK_PREDICTION = 1.0        # the weight of the one-step prediction term in the book's joint model
 SNAPSHOT_VARIANTS = ("AE", "VAE", "AE + motion term")    # Figs. 5.4 / 5.5: latent spaces during training
 MOTION_WEIGHT = 20.0                 # lambda of the motion term (experiments/autoencoder_training.py)
@@ -59,7 +59,7 @@ def representation_spec(env_id: str, budget: Budget, seed: int = 0) -> dict:
 def joint_spec(env_id: str, budget: Budget, seed: int = 0) -> dict:
     """How the sequences of Section 5.7.2 are collected (train / validation / test sequences)."""
     return {"env_id": env_id, "split": [budget.joint_sequences, budget.val_rollouts, budget.test_rollouts],
-            "length": budget.joint_transitions, "seed": seed, "action_repeat": ACTION_REPEAT[env_id],
+            "length": budget.joint_transitions, "seed": seed, "action_repeat": envs.system(env_id).action_repeat,
             "pixel_noise": PIXEL_NOISE, "data_version": DATA_VERSION}
 
 
@@ -142,8 +142,7 @@ def _env_name(env_id: str) -> str:
 
 
 def _check_env(env_id: str):
-    if env_id not in LATENT_DIMS:
-        raise ValueError(f"unknown env_id {env_id!r}; choose one of {list(LATENT_DIMS)}")
+    envs.system(env_id)                     # a registered system, or the error naming them
 
 
 def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> Recipe:
@@ -158,10 +157,10 @@ def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> 
     variational, beta = {**VARIANTS, **MOTION_VARIANTS}[variant]
     E = budget.ae_motion_epochs if variant in MOTION_VARIANTS else budget.ae_epochs
     snapshots = []
-    if env_id == PENDULUM and variant in SNAPSHOT_VARIANTS and seed == budget.ae_seeds[0]:
+    if env_id in SNAPSHOT_SYSTEMS and variant in SNAPSHOT_VARIANTS and seed == budget.ae_seeds[0]:
         snapshots = sorted({max(1, E // 10), max(1, E // 3), E})
     config = {"env_id": env_id, "variant": variant, "variational": variational, "beta": float(beta),
-              "latent_dim": LATENT_DIMS[env_id], "width": budget.ae_width, "epochs": E,
+              "latent_dim": envs.system(env_id).latent_dim, "width": budget.ae_width, "epochs": E,
               "batch_size": budget.ae_batch_size, "lr": 1e-3, "seed": seed,
               "snapshot_epochs": snapshots, "data": representation_spec(env_id, budget)}
     if variant in MOTION_VARIANTS:                  # absent otherwise: the thesis's recipes keep their keys
@@ -198,7 +197,7 @@ def joint_recipe(env_id: str, budget: Budget, seed: int, prediction: float = BOO
     _check_env(env_id)
     config = {"env_id": env_id, "data": joint_spec(env_id, budget),
               **joint_config(budget, seed, prediction=float(prediction)).fields()}
-    warm = autoencoder_recipe(env_id, JOINT_AUTOENCODER[env_id], budget, budget.ae_seeds[0])
+    warm = autoencoder_recipe(env_id, envs.system(env_id).joint_autoencoder, budget, budget.ae_seeds[0])
     term = "with the prediction term" if prediction else "thesis objective"
     return Recipe(f"{_env_name(env_id)} joint model ({term}), seed {seed}", "joint", config, warm)
 
@@ -251,7 +250,7 @@ def separate_recipe(env_id: str, budget: Budget, action_repeat: int = 1) -> Reci
     frozen, with a GP fitted on its latents of ``dynamics_rollouts`` x ``dynamics_length`` random
     rollouts at ``action_repeat`` (``latent_training.train_separate``)."""
     _check_env(env_id)
-    variant = JOINT_AUTOENCODER[env_id]
+    variant = envs.system(env_id).joint_autoencoder
     config = {"env_id": env_id, "iterations": budget.dynamics_iterations,
               "rollouts": budget.dynamics_rollouts, "length": budget.dynamics_length, "seed": 0,
               "action_repeat": action_repeat, "data_version": DATA_VERSION, **GP_FIT}
@@ -295,7 +294,7 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     Pendulum seed, the first on CartPole); chapter 6.1's sparse joint model of the first Pendulum
     seed and its reward model; the separate models of 5.7; and the GPs on
     physical states of 4.7, 5.7, 5.8 and 5.9."""
-    out = [autoencoder_recipe(env, v, budget, s) for env in ENVS for v in VARIANTS for s in budget.ae_seeds]
+    out = [autoencoder_recipe(env, v, budget, s) for env in THESIS_SYSTEMS for v in VARIANTS for s in budget.ae_seeds]
     out += [autoencoder_recipe(PENDULUM, v, budget, s) for v in MOTION_VARIANTS for s in budget.ae_seeds]
     first = budget.joint_seeds[0]
     out.append(joint_recipe(PENDULUM, budget, first, prediction=0.0))
@@ -307,7 +306,21 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     sparse = sparse_joint_recipe(PENDULUM, budget, first)
     out += [sparse, reward_recipe(sparse)]
     out += [separate_recipe(PENDULUM, budget), separate_recipe(CARTPOLE, budget),
-            separate_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
+            separate_recipe(CARTPOLE, budget, envs.system(CARTPOLE).action_repeat)]
     out += [physical_gp_recipe(PENDULUM, budget),
-            physical_gp_recipe(CARTPOLE, budget, ACTION_REPEAT[CARTPOLE])]
+            physical_gp_recipe(CARTPOLE, budget, envs.system(CARTPOLE).action_repeat)]
+    for env_id in envs.SYSTEMS:
+        if env_id not in THESIS_SYSTEMS:
+            out += system_recipes(env_id, budget)
     return out
+
+
+def system_recipes(env_id: str, budget: Budget) -> list[Recipe]:
+    """The pipeline on a system beyond the thesis's two (``envs.register``): its autoencoder of
+    the first seed (the ``joint_autoencoder`` variant of its class), its joint model with the
+    book's prediction term (first joint seed) and that model's reward MLP, and its GP on physical
+    states at its action repeat. :func:`book_recipes` lists them for every such registered system."""
+    first = budget.joint_seeds[0]
+    joint = joint_recipe(env_id, budget, first)
+    return [joint.init_from, joint, reward_recipe(joint),
+            physical_gp_recipe(env_id, budget, envs.system(env_id).action_repeat)]

@@ -1,6 +1,6 @@
-"""Vectorised renderers for Pendulum and CartPole frames, drawn the way gymnasium draws them.
+"""Vectorised renderers for Pendulum, CartPole and Acrobot frames, drawn the way gymnasium draws them.
 
-Gymnasium draws each frame with pygame on a 500x500 (Pendulum) or 600x400 (CartPole) canvas and
+Gymnasium draws each frame with pygame on a 500x500 (Pendulum, Acrobot) or 600x400 (CartPole) canvas and
 would then have to resize it to 64x64, one frame at a time. Here the same shapes, in the same world
 coordinates, colours and drawing order, are evaluated as signed distance fields directly on the
 target pixel grid, for a whole batch of states at once. A pixel's coverage of a shape is
@@ -10,7 +10,8 @@ boxes (cart, pole, track) use the exact overlap of the pixel footprint with the 
 box's own axes, which stays right for bands thinner than a pixel.
 tests/test_envs.py compares the result with gymnasium's own drawing downsampled to 64x64.
 
-Thesis: Section 5.1 (frames without the Pendulum's action arrow, a wider CartPole pole).
+Thesis: Section 5.1 (frames without the Pendulum's action arrow, a wider CartPole pole); the Acrobot
+is beyond the thesis.
 """
 from __future__ import annotations
 
@@ -122,5 +123,42 @@ def render_cartpole(xs: np.ndarray, thetas: np.ndarray, size: int = 64, pole_wid
         image = _paint(image, _coverage(np.hypot(px, py) - half_w, pixel), POLE_AXLE)
         track = _interval_coverage(y, -TRACK_HALF_THICKNESS, TRACK_HALF_THICKNESS, pixel)
         image = _paint(image, np.broadcast_to(track, cart.shape), TRACK)
+        out[start:start + chunk] = np.rint(image).astype(np.uint8)
+    return out
+
+
+# Acrobot (gymnasium acrobot.py): view +-(l1 + l2 + 0.2) = +-2.2 m, links 0.2 m wide from joint to
+# joint, joints circles of radius 0.1 drawn over the link that starts there, a 1 px black line at
+# height 1 (Acrobot-v1's goal height of the tip); link 1 points along (sin theta1, -cos theta1).
+ACROBOT_LINK = np.array([0.0, 204.0, 204.0])
+ACROBOT_JOINT = np.array([204.0, 204.0, 0.0])
+ACROBOT_LINK_HALF_WIDTH, ACROBOT_JOINT_RADIUS, ACROBOT_LINE_HEIGHT = 0.1, 0.1, 1.0
+
+
+def render_acrobot(theta1: np.ndarray, theta2: np.ndarray, size: int = 64, l1: float = 1.0,
+                   l2: float = 1.0, chunk: int = 256) -> np.ndarray:
+    """Frames of Acrobot states: angles theta1 (B,), theta2 (B,) -> (B, size, size, 3) uint8."""
+    theta1 = np.asarray(theta1, dtype=np.float64).reshape(-1)
+    theta2 = np.asarray(theta2, dtype=np.float64).reshape(-1)
+    if theta1.shape != theta2.shape:
+        raise ValueError(f"theta1 and theta2 must have the same length, got {theta1.shape} and {theta2.shape}")
+    x, y, pixel = _grid(size, l1 + l2 + 0.2)
+    out = np.empty((len(theta1), size, size, 3), dtype=np.uint8)
+    for start in range(0, len(theta1), chunk):
+        a1 = theta1[start:start + chunk, None, None]                        # (B, 1, 1)
+        a12 = a1 + theta2[start:start + chunk, None, None]
+        image = np.broadcast_to(WHITE, (len(a1), size, size, 3)).copy()
+        line = _interval_coverage(y, ACROBOT_LINE_HEIGHT - TRACK_HALF_THICKNESS,
+                                  ACROBOT_LINE_HEIGHT + TRACK_HALF_THICKNESS, pixel)
+        image = _paint(image, np.broadcast_to(line * (np.abs(x) <= l1 + l2 + 0.2), image.shape[:3]), TRACK)
+        joints = [(np.zeros_like(a1), np.zeros_like(a1), a1, l1)]
+        joints.append((l1 * np.sin(a1), -l1 * np.cos(a1), a12, l2))
+        for jx, jy, angle, length in joints:
+            px, py = x - jx, y - jy
+            u = px * np.sin(angle) - py * np.cos(angle)                     # along the link
+            v = px * np.cos(angle) + py * np.sin(angle)                     # across it
+            link = _box_coverage(u, v, 0.0, length, ACROBOT_LINK_HALF_WIDTH, pixel)
+            image = _paint(image, link, ACROBOT_LINK)
+            image = _paint(image, _coverage(np.hypot(px, py) - ACROBOT_JOINT_RADIUS, pixel), ACROBOT_JOINT)
         out[start:start + chunk] = np.rint(image).astype(np.uint8)
     return out

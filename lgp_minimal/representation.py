@@ -18,7 +18,6 @@ from .autoencoders import Autoencoder, encode, reconstruct
 from .data import Rollouts, collect_rollouts
 from .metrics import frame_errors, reconstruction_error, svr_regression_error
 
-LATENT_DIMS = {"lgp/Pendulum-v0": 3, "lgp/CartPole-v0": 5}     # Section 5.5
 # name -> (variational, beta), in the order of Tables 5.1 and 5.2
 VARIANTS = {"VAE": (True, 1.0), "beta-VAE, beta=10": (True, 10.0), "beta-VAE, beta=100": (True, 100.0),
             "beta-VAE, beta=0.1": (True, 0.1), "beta-VAE, beta=0": (True, 0.0), "AE": (False, 0.0)}
@@ -62,8 +61,8 @@ class RepresentationData:
         return s.reshape(-1, s.shape[-1])
 
 
-def representation_data(env_id: str, train: int, val: int, test: int, length: int, seed: int = 0,
-                        progress: bool = True) -> RepresentationData:
+def collect_representation_data(env_id: str, train: int, val: int, test: int, length: int, seed: int = 0,
+                                progress: bool = True) -> RepresentationData:
     """Random-action rollouts (Section 5.2) of ``length`` steps, split by rollout into ``train`` /
     ``val`` / ``test`` rollouts (Section 5.5)."""
     rollouts = collect_rollouts(env_id, train + val + test, length, seed=seed, progress=progress)

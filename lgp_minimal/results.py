@@ -1,9 +1,10 @@
 """Experiment results on disk: each chapter records its numbers beside the thesis's values.
 
 A record is one JSON file ``<results_dir>/<chapter>.json`` with the budget name, seed, wall time
-and rows ``{quantity, value, thesis, note}``. The book build collects them into a summary table.
-``results_dir`` defaults to ``$LGP_RESULTS_DIR`` or ``results/`` beside the package (the
-repository root for an editable install); the book build points it into its build folder.
+and rows ``{quantity, value, thesis, note}``. The book build collects them into a summary table
+(:func:`summary_tables`). ``results_dir`` defaults to ``$LGP_RESULTS_DIR`` or ``results/`` beside
+the package (the repository root for an editable install); the book build points it into its
+build folder.
 
 Experiments (``experiments/*.py``, one question each, beyond what a chapter runs in its own cells)
 write the same records, with the code version, machine and duration, into ``experiments/results/``
@@ -15,8 +16,10 @@ import json
 import time
 import warnings
 from pathlib import Path
+from typing import Callable
 
 from .files import atomic_write, env_path
+from .provenance import code_version, machine
 
 RESULTS_ENV_VAR = "LGP_RESULTS_DIR"
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments" / "results"
@@ -117,6 +120,32 @@ def verdict(row: dict, budget: str) -> str:
     return out + changed
 
 
+def _md(v) -> str:
+    """A value as the text of a Markdown table cell."""
+    if v is None:
+        return ""
+    return (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/").replace("\n", " ")
+
+
+def summary_tables(results: list[dict], chapter_times: dict | None = None,
+                   link: Callable[[str], str] = str) -> list[str]:
+    """Markdown lines: every chapter's build (time, budget, device, status, when) and the total,
+    then every recorded row beside the thesis with its verdict (:func:`verdict`). ``link``
+    turns a chapter's name into what its cell shows (e.g. a link to its page)."""
+    lines = []
+    if chapter_times:
+        lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
+        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
+                  f"{t['built']} |" for name, t in sorted(chapter_times.items())]
+        budgets = sorted({t["budget"] for t in chapter_times.values()})
+        total = sum(t["seconds"] for t in chapter_times.values())
+        lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
+    lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
+              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
+    return lines
+
+
 class DamagedRecordError(ValueError):
     """A results file that is not a record (truncated, edited, or not JSON)."""
 
@@ -193,8 +222,6 @@ def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
 def build_differs(source: dict) -> str:
     """How this build differs from a record's provenance (``source``: its machine and code), in
     words ("on ... and from ..."), or "" if it does not (or the record does not say)."""
-    from .trained_models import code_version, machine
-
     parts = []
     if source.get("machine") and source["machine"] != machine():
         parts.append(f"on another machine ({machine()})")
@@ -206,8 +233,6 @@ def build_differs(source: dict) -> str:
 def provenance(script: str, started: float) -> dict:
     """What an experiment record says about its run: the command, the library's code version, the
     machine, and the seconds since ``started`` (a ``time.perf_counter()``)."""
-    from .trained_models import code_version, machine
-
     return {"command": f"python experiments/{Path(script).name}", "code": code_version(),
             "machine": machine(), "seconds": round(time.perf_counter() - started, 1)}
 

@@ -13,6 +13,9 @@ A latent agent's row also carries ``diagnose``: what its latent state holds of t
 Chapter 5.8 renders these rows from the record ``experiments/results/swing_up_returns.json``
 (made once by ``experiments/swing_up_returns.py``) when it is of the chapter's budget, and
 otherwise computes them itself with the same function; it runs one episode live.
+
+``system_study(env_id, budget)`` runs the same rows for any registered system (the simulator, its
+GP on physical states and its joint model's latent agent; ``experiments/acrobot.py``, chapter 6.2).
 """
 from __future__ import annotations
 
@@ -23,34 +26,27 @@ import gymnasium
 import numpy as np
 import torch
 
-import lgp_minimal.envs  # noqa: F401  (registers the environments)
-
-from .agents import LatentAgent, hold_angle, latent_agent, on_policy_agent, returns_summary, run_episodes
+from . import envs
+from .agents import LatentAgent, first_up, hold_angle, latent_agent, on_policy_agent, returns_summary, run_episodes
 from .budget import Budget
 from .data import stack_frames
-from .envs import angle_normalize
 from .latent_training import latent_multistep_errors
+from .provenance import machine
 from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe, refit_recipe
 from .results import cached_row
 from .store import artefact_key
-from .trained_models import get_model, machine
+from .trained_models import get_model
 from .true_dynamics import TrueDynamics, observed_reward
 
 THESIS_RETURNS = {"physical": -335.68, "latent": -348.91}   # Table 5.4, 100 steps
 AT_REST_DEGREES = np.arange(-40, 40.1, 2.5)   # where the reward models are read at rest
 
 
-def first_up(run: dict, degrees: float = 30.0) -> int | None:
-    """The first step at which an episode's pendulum is within ``degrees`` of upright (None if never)."""
-    near = np.flatnonzero(np.abs(np.degrees(angle_normalize(run["states"][:, 0]))) < degrees)
-    return int(near[0]) if len(near) else None
-
-
 def at_rest_observations(env, degrees=AT_REST_DEGREES) -> torch.Tensor:
-    """Observations (len(degrees), 6, H, W) of the pendulum at rest at ``degrees`` from upright:
-    two identical frames, so that a model sees the angle and zero velocity."""
-    angles = np.radians(np.asarray(degrees, dtype=float))
-    still = env.unwrapped.render_states(np.stack([angles, np.zeros_like(angles)], -1))
+    """Observations (len(degrees), 6, H, W) of the pendulum (or the system's goal posture,
+    ``rest_states``) at rest at ``degrees`` from upright: two identical frames, so that a model
+    sees the angle and zero velocity."""
+    still = env.unwrapped.render_states(env.unwrapped.rest_states(degrees))
     return torch.from_numpy(stack_frames(np.stack([still, still], 1).astype(np.float32) / 255.0)[:, -1])
 
 
@@ -88,23 +84,26 @@ THESIS, REFIT, ON_POLICY = "the thesis's method", "GP refit", "GP refit and on-p
 METHODS = (THESIS, REFIT, ON_POLICY)   # the latent agents of the study, per joint seed
 
 
-def _row(agent: str, role: str, seed, data: dict, thesis) -> dict:
+def _row(agent: str, role: str, seed, data: dict, thesis, table: str = "Table 5.4") -> dict:
     note = (f"{role}; std {data['std']:.2f} over {len(data['returns'])} episodes "
             f"({', '.join(f'{r:.1f}' for r in data['returns'])})")
-    return {"quantity": f"Table 5.4, {agent}: return (mean over the episodes)", "value": data["mean"],
+    return {"quantity": f"{table}, {agent}: return (mean over the episodes)", "value": data["mean"],
             "thesis": thesis, "note": note, "data": {"agent": agent, "role": role, "seed": seed, **data}}
 
 
 def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, device,
-               reward_seed: int) -> dict:
+              reward_seed: int, table: str = "Table 5.4", thesis_returns: dict | None = THESIS_RETURNS) -> dict:
     """The row of one agent (as :func:`study_agents` lists them: ``recipe`` None for the simulator,
     a physical GP's or a joint or refit recipe): its ``budget.control_episodes`` episodes run and
     summarised (a latent agent's with its diagnosis), with the machine that ran them (float32
     planning may round differently on another). ``method``: :data:`ON_POLICY` adds the on-policy
-    rounds; :data:`THESIS` puts the thesis's return beside a latent agent's."""
+    rounds; :data:`THESIS` puts the thesis's return (``thesis_returns``; None: no thesis number)
+    beside a latent agent's. The simulator and the episodes step ``env`` at its system's
+    ``action_repeat`` per model step. ``table``: the quantity's prefix."""
     latent, extra = None, {}
+    repeat = envs.system(env).action_repeat
     if recipe is None:
-        model, reward = TrueDynamics(env), observed_reward(env)
+        model, reward = TrueDynamics(env, repeat), observed_reward(env)
     elif recipe.kind == "physical_gp":
         model, reward = get_model(recipe, device=device, progress=False).model, observed_reward(env)
     else:
@@ -115,14 +114,16 @@ def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, d
                      "round_first_up": [first_up(r) for r in rounds],
                      "evidence": int(latent.model.require_gp().train_x.shape[0])}
         model, reward = latent.model, latent.reward
-    data = {**summarise(run_episodes(env, model, reward, budget)), "machine": machine(), **extra}
+    runs = run_episodes(env, model, reward, budget, **({"action_repeat": repeat} if repeat > 1 else {}))
+    data = {**summarise(runs), "machine": machine(), **extra}
+    thesis_returns = thesis_returns or {}
     if latent is None:
-        thesis, seed = (None if recipe is None else THESIS_RETURNS["physical"]), None
+        thesis, seed = (None if recipe is None else thesis_returns.get("physical")), None
     else:
         data.update(diagnose(latent, env))
-        thesis = THESIS_RETURNS["latent"] if method == THESIS else None
+        thesis = thesis_returns.get("latent") if method == THESIS else None
         seed = recipe.config["seed"] if recipe.kind == "joint" else recipe.init_from.config["seed"]
-    return _row(agent, role, seed, {"method": method, **data}, thesis)
+    return _row(agent, role, seed, {"method": method, **data}, thesis, table)
 
 
 def study_agents(budget: Budget) -> list[tuple[str, str, object, str]]:
@@ -182,6 +183,39 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
         row = cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget, device,
                                                         reward_seed))
         row["data"].setdefault("method", method)
+        rows.append(row)
+        if report is not None:
+            report(row)
+    return rows
+
+
+def system_agents(env_id: str, budget: Budget) -> list[tuple[str, str, object, str | None]]:
+    """(agent, role, recipe or None, method) of a system's study (:func:`system_study`): the
+    simulator, the GP on physical states at the system's action repeat, and the latent agent of
+    the first joint seed (the book's joint model with its reward MLP, ``recipes.system_recipes``)."""
+    seed = budget.joint_seeds[0]
+    return [("CEM on the true dynamics", "reference: the simulator", None, None),
+            ("GP dynamics on physical states", "reference: the true state",
+             physical_gp_recipe(env_id, budget, envs.system(env_id).action_repeat), None),
+            (f"GP dynamics on visual observations, seed {seed}", "the book's joint model",
+             joint_recipe(env_id, budget, seed), THESIS)]
+
+
+def system_study(env_id: str, budget: Budget, device=None, cache: str | Path | None = None,
+                 report=None) -> list[dict]:
+    """The control study of any registered system (the course project's template; beyond the
+    thesis): one row per agent of :func:`system_agents`, each ``budget.control_episodes`` MPC
+    episodes from the system's ``task_start``, summarised as :func:`swing_up_study`'s rows are
+    (returns, first step within 30 degrees of the goal posture, angle held, seconds per action;
+    the latent agent with its read-out of the physical state, 10-step image error and reward
+    model). ``cache``: a folder keeping each finished row (one folder per system)."""
+    env = gymnasium.make(env_id)
+    table = env_id.split("/")[-1].split("-")[0]
+    rows = []
+    for agent, role, recipe, method in system_agents(env_id, budget):
+        key = row_key(f"{env_id} {agent}", recipe, budget)
+        row = cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget, device, 0,
+                                                        table=table, thesis_returns=None))
         rows.append(row)
         if report is not None:
             report(row)

@@ -9,15 +9,17 @@
 3. else by training it now with the library's training code; a network writes a checkpoint after
    every epoch, so an interrupted run resumes.
 
+Each kind of recipe (``recipes.KINDS``) is trained, stored and loaded its own way: one
+``model_kinds.ModelKind`` per kind, in ``model_kinds.MODEL_KINDS``. :func:`to_payload` and
+:func:`from_payload` turn a model into its stored form (``stored_form``: what a file holds) and
+back; a manifest entry names the code and machine that trained it (``provenance``).
+
 ``python -m lgp_minimal models`` (``make models``) retrains the stored models from scratch with
 :func:`rebuild_store`; on the same CPU and library the files come out identical, bit for bit.
 """
 from __future__ import annotations
 
-import copy
 import os
-import platform
-import subprocess
 import time
 import warnings
 from dataclasses import dataclass
@@ -26,21 +28,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import store
-from .autoencoders import Autoencoder, train_autoencoder
-from .control import train_reward_model
+from . import store, stored_form
 from .budget import Budget
 from .checkpoint import read_checkpoint
 from .data import CACHE_ENV_VAR, cache_dir
-from .dynamics import GPDynamics, transitions
-from .latent_model import LatentGPDynamics
 from .files import ensure_writable, exclusive
-from .latent_training import new_latent_model, train_joint, train_separate
-from .nets import RewardMLP
-from .recipes import (GP_FIT, NETWORK_KINDS, REWARD_FIT, STORED_BUDGET, Recipe, RepresentationData,
-                      book_recipes, rollouts, training_config)
-from .representation import LATENT_DIMS
-from .sparse_gp import SparseGP
+from .model_kinds import kind_of
+from .provenance import code_version, cpu_model, machine  # noqa: F401  (cpu_model: still importable from here)
+from .recipes import STORED_BUDGET, Recipe, book_recipes
+from .stored_form import gp_from_state as _gp_from_state  # noqa: F401  (its name here before stored_form)
 
 RETRAIN_ENV_VAR = "LGP_RETRAIN"
 
@@ -101,7 +97,7 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
 
 def _from_cache_or_trained(recipe: Recipe, device, progress: bool, use_store: bool,
                            checkpoints: Path | None) -> Obtained:
-    if recipe.kind not in NETWORK_KINDS:             # a GP fit: cached in the store's format
+    if not kind_of(recipe).network:                   # a GP fit: cached in the store's format
         folder = cache_dir() / "fits"
         try:
             found = store.load(recipe.key, folder)
@@ -139,196 +135,40 @@ def _base(recipe: Recipe, device, progress, checkpoints=None, use_store=None) ->
                      checkpoints=checkpoints).model
 
 
-def _autoencoder(c: dict) -> Autoencoder:
-    """The untrained network of an autoencoder recipe's config (the motion term only if it has one)."""
-    return Autoencoder(c["latent_dim"], variational=c["variational"], beta=c["beta"], width=c["width"],
-                       motion=c.get("motion", 0.0))
-
-
-def _gp_dynamics(c: dict, S: int, A: int, inducing: int = 0) -> GPDynamics:
-    return GPDynamics(S, A, outputscale_prior=tuple(c["outputscale_prior"]),
-                      lengthscale_prior=tuple(c["lengthscale_prior"]), snr_penalty=c["snr_penalty"],
-                      noise_bound=c["noise_bound"],
-                      gp_factory=SparseGP.factory(inducing) if inducing else None)
-
-
 def train(recipe: Recipe, checkpoint: Path | None, device=None, progress: bool = True,
           checkpoints: Path | None = None, use_store: bool | None = None):
     """Train the model of ``recipe`` with the library's training code (a network resumes
-    ``checkpoint``). Returns (model, history, training seconds)."""
-    c = recipe.config
-    if recipe.kind == "autoencoder":
-        data = RepresentationData(*rollouts(c["data"], progress))
-        torch.manual_seed(c["seed"])
-        model = _autoencoder(c)
-        history = train_autoencoder(
-            model, data.observations("train"), data.observations("val"), epochs=c["epochs"],
-            batch_size=c["batch_size"], lr=c["lr"], seed=c["seed"],
-            snapshot_epochs=tuple(c["snapshot_epochs"]), checkpoint=checkpoint, device=device,
-            progress=progress)
-        return model, history, float(np.sum(history["epoch_time_s"]))
-    if recipe.kind == "joint":
-        warm = None if recipe.init_from is None else _base(recipe, device, progress, checkpoints, use_store)
-        train_r, val_r, _ = rollouts(c["data"], progress)
-        model, history = train_joint(c["env_id"], train_r, val_r, training_config(recipe), init_from=warm,
-                                     checkpoint=checkpoint, device=device, progress=progress)
-        return model, history, float(np.sum(history["epoch_time_s"]))
+    ``checkpoint``). Returns (model, history, training seconds): a network's epoch times, else
+    the fit's wall time (without loading the model it builds on)."""
+    kind = kind_of(recipe)
     base = None if recipe.init_from is None else _base(recipe, device, progress, checkpoints, use_store)
     t0 = time.perf_counter()
-    if recipe.kind == "physical_gp":
-        (data,) = rollouts(c["data"], progress)
-        model = _gp_dynamics(c, data.states.shape[-1], data.actions.shape[-1])
-        history = model.fit(*transitions(data.states, data.actions), iterations=c["iterations"],
-                            lr=c["lr"], progress=progress)
-    elif recipe.kind in ("separate", "refit"):
-        if any(c[k] != v for k, v in GP_FIT.items()):
-            raise ValueError(f"{recipe.name}: {recipe.kind} models fit with Section 5.6's settings "
-                             f"{GP_FIT}, not {({k: c[k] for k in GP_FIT})}")
-        if recipe.kind == "separate":
-            model, history, _ = train_separate(c["env_id"], base, c["iterations"], c["rollouts"], c["length"],
-                                               seed=c["seed"], action_repeat=c["action_repeat"],
-                                               progress=progress)
-        else:
-            model = copy.deepcopy(base)
-            history = model.gp_dynamics.refit(c["iterations"], lr=c["lr"], progress=progress)
-    elif recipe.kind == "reward":
-        train_r = rollouts(recipe.init_from.config["data"], progress)[0]
-        fit = {k: c[k] for k in REWARD_FIT}
-        model, history = train_reward_model(base.encode_rollouts(train_r).numpy(),
-                                            train_r.actions.reshape(-1, train_r.actions.shape[-1]),
-                                            train_r.rewards.reshape(-1), seed=c["seed"], **fit)
-    else:
-        raise ValueError(f"unknown recipe kind {recipe.kind!r}")
-    return model, history, time.perf_counter() - t0
+    model, history = kind.train(recipe, base, checkpoint, device, progress)
+    seconds = float(np.sum(history["epoch_time_s"])) if kind.network else time.perf_counter() - t0
+    return model, history, seconds
 
 
-# ----- stored form -------------------------------------------------------------------------------
-_UNSTORED = ("epoch_time_s",)      # wall-clock times: in the manifest, so that files reproduce
-VARIATIONAL = ("gp.q_mean", "gp.q_sqrt")   # a sparse GP's q(u), recomputed on loading
-
-
+# ----- stored form (its layout: stored_form) -----------------------------------------------------
 def to_payload(recipe: Recipe, model: torch.nn.Module, history: dict) -> dict:
     """The stored form of a trained model: its weights (a GP's hyperparameters and evidence; of a
     separate or refit model only the GP, the networks are its base recipe's) and its history as
     tensors, without the epoch times."""
-    arrays, extra = {}, {}
-    for k, v in history.items():
-        if k in _UNSTORED:
-            continue
-        if k == "snapshots":
-            extra["snapshots"] = {int(e): {n: t.clone() for n, t in s.items()} for e, s in v.items()}
-        elif isinstance(v, np.ndarray):
-            arrays[k] = torch.from_numpy(np.ascontiguousarray(v))
-        else:
-            extra[k] = v.item() if isinstance(v, np.generic) else v
-    stored = model.gp_dynamics if recipe.kind in ("separate", "refit") else model
-    # a sparse GP's q(u) is the collapsed optimum on its evidence (``train_joint`` ends with it):
-    # left out (M x M per output) and computed again on loading
-    state = {k: v.detach().cpu().clone() for k, v in stored.state_dict().items()
-             if not k.endswith(VARIATIONAL)}
-    return {"key": recipe.key, "name": recipe.name, "kind": recipe.kind, "state": state,
-            "history": arrays, **extra}
-
-
-def _gp_from_state(c: dict, state: dict, prefix: str = "") -> GPDynamics:
-    x, y = state[prefix + "gp.train_x"], state[prefix + "gp.train_y"]
-    S = y.shape[-1]
-    Z = state.get(prefix + "gp.inducing_x")                 # a sparse GP's inducing inputs
-    gp = _gp_dynamics({**GP_FIT, **c}, S, x.shape[-1] - S, 0 if Z is None else Z.shape[0])
-    gp.set_data(x[:, :S], x[:, S:], y)
-    return gp
+    return stored_form.payload(recipe, kind_of(recipe).stored(model), history)
 
 
 def from_payload(recipe: Recipe, payload: dict, device=None, progress: bool = True,
                  use_store: bool | None = None) -> tuple[torch.nn.Module, dict]:
     """The model and history of a stored payload (the inverse of :func:`to_payload`)."""
-    c, state = recipe.config, payload["state"]
-    if recipe.kind == "autoencoder":
-        model = _autoencoder(c)
-        model.load_state_dict(state)
-    elif recipe.kind == "joint":
-        gp = _gp_from_state({}, state, "gp_dynamics.")
-        model = new_latent_model(c["env_id"], gp.action_dim, c["width"], c["probabilistic"])
-        model.gp_dynamics = gp
-        unstored = {k: v for k, v in model.state_dict().items() if k.endswith(VARIATIONAL) and k not in state}
-        model.load_state_dict({**unstored, **state})
-        if unstored:
-            gp.gp.set_optimal_variational()
-    elif recipe.kind == "physical_gp":
-        model = _gp_from_state(c, state)
-        model.load_state_dict(state)
-    elif recipe.kind == "reward":
-        S = LATENT_DIMS[recipe.init_from.config["env_id"]]               # latent size; the rest is the action
-        model = RewardMLP(S, state["net.0.weight"].shape[1] - S, c["hidden"])
-        model.load_state_dict(state)
-    else:
-        base = _base(recipe, device, progress, use_store=use_store)
-        gp = _gp_from_state(c, state)
-        gp.load_state_dict(state)
-        if recipe.kind == "separate":
-            model = LatentGPDynamics(base.encoder, base.decoder, gp)
-        else:
-            model = copy.deepcopy(base)
-            model.gp_dynamics = gp
+    kind = kind_of(recipe)
+    base = None if kind.stores_networks else _base(recipe, device, progress, use_store=use_store)
+    model = kind.load(recipe, payload["state"], base)
     model.eval()
-    history = {k: v.numpy() for k, v in payload["history"].items()}
-    history.update({k: v for k, v in payload.items()
-                    if k not in ("key", "name", "kind", "state", "history", "format")})
-    return model, history
+    return model, stored_form.stored_history(payload)
 
 
 def validation_figures(recipe: Recipe, history: dict) -> dict:
     """The final validation numbers a manifest entry records."""
-    if recipe.kind == "autoencoder":
-        best = int(history["best_epoch"])
-        return {"best_epoch": best, "val_loss": float(history["val_loss"][best - 1]),
-                "val_reconstruction": float(history["val_reconstruction"][best - 1])}
-    if recipe.kind == "joint":
-        best = int(history["best_epoch"])
-        return {"best_epoch": best, "val_one_step_frame_error": float(history["val_one_step"][best - 1])}
-    if recipe.kind == "reward":
-        best = int(history["best_epoch"])
-        return {"best_epoch": best, "val_mse": float(history["val_loss"][best - 1])}
-    out = {"final_mll_sum_over_gps": float(history["mll"][-1].sum()), "final_loss": float(history["loss"][-1])}
-    if "val_rmse" in history:
-        out["final_val_rmse"] = float(history["val_rmse"][-1])
-    return out
-
-
-def cpu_model() -> str:
-    """The processor's name (e.g. "AMD EPYC", "Intel(R) Xeon(R) ..."), or the architecture where
-    the system does not say: torch's CPU kernels differ in speed between vendors, so a time
-    means little without it."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def machine() -> str:
-    """This machine in words (for the manifest, the experiment records and the chapters' model
-    tables): the processor, its cores and torch's threads."""
-    return (f"{cpu_model()}, {platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
-            f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
-
-
-def code_version() -> str:
-    """The git commit of the library (with "+changes" if the tree differs from it), or its version."""
-    from . import __version__
-
-    root = Path(__file__).resolve().parents[1]
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                                text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "lgp_minimal"], cwd=root,
-                               capture_output=True, text=True, check=True).stdout.strip()
-        return f"lgp_minimal {__version__}, commit {commit[:12]}" + (" +changes" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return f"lgp_minimal {__version__}"
+    return kind_of(recipe).figures(history)
 
 
 def _entry(recipe: Recipe, history: dict, budget_name: str, seconds: float, device: str,

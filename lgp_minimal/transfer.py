@@ -38,10 +38,11 @@ from .budget import Budget
 from .control import mpc_episode
 from .data import Rollouts, collect_rollouts
 from .dynamics import transitions
+from .provenance import machine
 from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe
 from .results import cached_row
 from .store import artefact_key
-from .trained_models import get_model, machine
+from .trained_models import get_model
 from .true_dynamics import observed_reward
 
 CHANGES = {"mass 0.2": {"mass": 0.2}, "inverted torque": {"invert_actions": True}}   # Section 5.9

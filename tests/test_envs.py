@@ -1,4 +1,5 @@
-"""The environments against gymnasium's own Pendulum-v1 and CartPole-v1, and their frames."""
+"""The environments against gymnasium's own Pendulum-v1, CartPole-v1 and Acrobot-v1, their frames,
+and the registry of systems."""
 import os
 
 import gymnasium
@@ -7,7 +8,7 @@ import pytest
 from PIL import Image
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.envs import cartpole_reward, pendulum_reward
+from lgp_minimal.envs import acrobot_reward, cartpole_reward, pendulum_reward
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -95,6 +96,81 @@ def test_cartpole_wall_stops_the_cart():
         assert env.state[0] <= 2.2
 
 
+@pytest.mark.parametrize("start, seed", [("hanging", 3), ("uniform", 4)])
+def test_acrobot_equals_gymnasium_for_its_three_torques(start, seed):
+    ours = gymnasium.make("lgp/Acrobot-v0")
+    ref = gymnasium.make("Acrobot-v1").unwrapped
+    ours.reset(seed=seed, options={"start": start})
+    ref.reset(seed=seed)
+    ref.state = ours.unwrapped.state.copy()
+    rng = np.random.default_rng(seed)
+    for _ in range(400):                                   # reaches the velocity clips and wraps
+        k = int(rng.integers(3))
+        o1, r1, term, trunc, _ = ours.step(np.array([k - 1.0], np.float32))
+        o2, *_ = ref.step(k)                               # Acrobot-v1's torques: -1, 0, 1
+        np.testing.assert_array_equal(ours.unwrapped.state, ref.state)   # the same arithmetic
+        np.testing.assert_array_equal(o1, o2)
+        assert not term and not trunc and 0.0 <= r1 <= 1.0
+
+
+def test_acrobot_torque_is_continuous_and_bounded():
+    env = gymnasium.make("lgp/Acrobot-v0").unwrapped
+    ends = []
+    for u in (0.5, 2.0, 5.0):
+        env.reset(options={"state": [0.1, 0.2, 0.0, 0.0]})
+        env.step([u])
+        ends.append(env.state.copy())
+    assert not np.allclose(ends[0], ends[1])               # a torque between Acrobot-v1's
+    np.testing.assert_array_equal(ends[1], ends[2])        # clipped at the bound of 2
+    assert env.action_space.high[0] == 2.0
+
+
+def test_acrobot_reward_is_the_tolerance_of_the_tip_distance():
+    assert acrobot_reward(np.pi, 0.0) == 1.0                           # both links up: on target
+    assert acrobot_reward(np.pi, 0.15) == 1.0                          # within the radius 0.2
+    np.testing.assert_allclose(acrobot_reward(0.0, 0.0), 0.1 ** ((3.8 / 2) ** 2))     # hanging, d = 4
+    np.testing.assert_allclose(acrobot_reward(np.pi, np.pi), 0.1 ** ((1.8 / 2) ** 2))  # folded, d = 2
+    np.testing.assert_allclose(acrobot_reward(np.pi / 2, 0.0), 0.1 ** (((8 ** 0.5 - 0.2) / 2) ** 2))
+    env = gymnasium.make("lgp/Acrobot-v0").unwrapped
+    env.reset(options={"state": [2.5, 0.3, 1.0, -1.0]})
+    _, r, *_ = env.step([1.0])
+    assert r == pytest.approx(acrobot_reward(2.5, 0.3))                # the state before the step
+    angles = env.goal_angle(np.array([[np.pi, 0, 0, 0], [np.pi, np.pi / 2, 0, 0], [0, 0, 0, 0]]))
+    np.testing.assert_allclose(np.abs(angles), [0, 90, 180])
+
+
+def test_acrobot_frames_match_gymnasium_drawing():
+    ours = gymnasium.make("lgp/Acrobot-v0").unwrapped
+    ref = gymnasium.make("Acrobot-v1", render_mode="rgb_array").unwrapped
+    ref.reset(seed=0)
+    for th1, th2 in [(0.0, 0.0), (0.3, 0.5), (2.0, -1.0), (np.pi, 0.1), (-1.2, 2.5)]:
+        ref.state = np.array([th1, th2, 0.0, 0.0])
+        reference = area_downsample(ref.render())
+        mine = ours.render_states(np.array([[th1, th2, 0.0, 0.0]]))[0].astype(float)
+        assert np.abs(reference - mine).mean() < 1.0
+        assert (np.abs(reference - mine) > 64).mean() < 0.01
+
+
+def test_registry_declares_every_system_and_refuses_clashes():
+    envs = lgp_minimal.envs
+    assert list(envs.SYSTEMS)[:3] == ["lgp/Pendulum-v0", "lgp/CartPole-v0", "lgp/Acrobot-v0"]
+    for env_id, cls in envs.SYSTEMS.items():
+        env = gymnasium.make(env_id)
+        assert envs.system(env) is cls and envs.system(env_id) is cls
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (cls.observed_size,) and env.unwrapped.state.shape == (cls.state_size,)
+        np.testing.assert_allclose(cls.observe(cls.unobserve(obs)), obs, atol=1e-6)
+        assert cls.task_start in cls.starts
+    with pytest.raises(ValueError, match="unknown env_id 'lgp/Nothing-v0'.*Acrobot"):
+        envs.system("lgp/Nothing-v0")
+    with pytest.raises(ValueError, match="already registered"):
+        envs.register(type("Clash", (envs.AcrobotEnv,), {}))          # inherits Acrobot's env_id
+    with pytest.raises(ValueError, match="env_id must read"):
+        envs.register(type("Bad", (envs.AcrobotEnv,), {"env_id": "Acrobot2"}))
+    with pytest.raises(TypeError, match="subclass"):
+        envs.register(dict)
+
+
 def test_rewards_equal_their_formulas():
     th, thd, u = np.array([0.0, np.pi, 7.0]), np.array([0.0, 8.0, -3.0]), np.array([0.0, 2.0, -1.0])
     np.testing.assert_allclose(pendulum_reward(th, thd, u),
@@ -141,7 +217,7 @@ def test_cartpole_frames_match_gymnasium_drawing():
 
 
 def test_frames_do_not_depend_on_the_last_action_and_have_the_right_shape():
-    for env_id, n in (("lgp/Pendulum-v0", 2), ("lgp/CartPole-v0", 4)):
+    for env_id, n in (("lgp/Pendulum-v0", 2), ("lgp/CartPole-v0", 4), ("lgp/Acrobot-v0", 4)):
         frames = []
         for a in (-1.0, 1.0):
             env = gymnasium.make(env_id, render_mode="rgb_array")
@@ -187,7 +263,69 @@ def test_starts_and_observations():
     (lambda: gymnasium.make("lgp/CartPole-v0").reset(options={"start": "sideways"}), "unknown start"),
     (lambda: gymnasium.make("lgp/CartPole-v0").reset(options={"state": [0, 0]}), "4 finite numbers"),
     (lambda: gymnasium.make("lgp/CartPole-v0").unwrapped.step([1.0, 2.0]), "single number"),
+    (lambda: gymnasium.make("lgp/Acrobot-v0", mass_2=-1.0), "mass_2 must be a positive"),
+    (lambda: gymnasium.make("lgp/Acrobot-v0").reset(options={"state": [0, 0, 0]}), "4 finite numbers"),
 ])
 def test_bad_arguments(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_a_cell_run_twice_replaces_its_system_and_the_library_follows_the_registry():
+    import torch
+
+    from lgp_minimal.data import collect_rollouts
+    from lgp_minimal.recipes import book_recipes, joint_spec
+    from lgp_minimal.budget import get_budget
+    from lgp_minimal.true_dynamics import TrueDynamics
+    envs = lgp_minimal.envs
+
+    def define():
+        class LightAcrobot(envs.AcrobotEnv):
+            env_id, link_mass_2 = "lgp/TestLightAcrobot-v0", 0.5
+            action_repeat = 2
+        return envs.register(LightAcrobot)
+
+    first, second = define(), define()                           # the same cell, run twice
+    try:
+        assert envs.SYSTEMS["lgp/TestLightAcrobot-v0"] is second is not first
+        assert type(gymnasium.make("lgp/TestLightAcrobot-v0").unwrapped) is second
+        # what the library asks of it comes from its class: data, recipes, the simulator model
+        assert joint_spec("lgp/TestLightAcrobot-v0", get_budget("ci"))["action_repeat"] == 2
+        names = [r.name for r in book_recipes(get_budget("ci")) if "TestLightAcrobot" in r.name]
+        assert len(names) == 4 and any("joint model" in n for n in names)
+        r = collect_rollouts("lgp/TestLightAcrobot-v0", 2, 5, seed=0, cache=False, progress=False)
+        assert r.frames.shape == (2, 7, 64, 64, 3) and r.states.shape == (2, 6, 6)
+        model = TrueDynamics(gymnasium.make("lgp/TestLightAcrobot-v0"))
+        assert model.predict_mean(torch.as_tensor(r.states[:, 0], dtype=torch.float64),
+                                  torch.zeros(2, 1, dtype=torch.float64)).shape == (2, 6)
+    finally:
+        envs.SYSTEMS.pop("lgp/TestLightAcrobot-v0")
+
+
+def test_every_system_declares_its_goal_and_rest_postures():
+    for env_id, cls in lgp_minimal.envs.SYSTEMS.items():
+        env = gymnasium.make(env_id).unwrapped
+        rest = env.rest_states(np.array([0.0, 30.0, -90.0]))
+        assert rest.shape == (3, cls.state_size)
+        np.testing.assert_allclose(env.goal_angle(rest), [0.0, 30.0, -90.0], atol=1e-9)
+        env.reset(seed=0, options={"start": cls.task_start})
+        assert abs(float(env.goal_angle(env.state))) > 170          # every task starts hanging
+
+
+def test_no_library_module_outside_the_environments_branches_on_a_system():
+    import pathlib
+    import re
+
+    root = pathlib.Path(lgp_minimal.envs.__file__).parents[1]
+    classes = "|".join(cls.__name__ for cls in lgp_minimal.envs.SYSTEMS.values())
+    branch = re.compile(rf"isinstance\([^)]*\b({classes})\b|[=!]=\s*(PENDULUM|CARTPOLE|\"lgp/)|"
+                        rf"(PENDULUM|CARTPOLE|\"lgp/[A-Za-z]+-v0\")\s*[=!]=|\{{\s*\"lgp/[A-Za-z]+-v0\"\s*:")
+    found = []
+    for path in root.rglob("*.py"):
+        if "envs" in path.relative_to(root).parts:
+            continue
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            if branch.search(line) and "THESIS_TABLES" not in line:
+                found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
+    assert not found, "\n".join(found)

@@ -571,3 +571,43 @@ def test_sparse_gp_checkers_accept_the_library_and_name_the_slips():
     for slip, match in (("kuu", "K_uu\\^-1 takes the place of Sigma"), ("inside", "needs its 1 / sigma\\^2")):
         with pytest.raises(CheckFailed, match=match):
             check_sparse_mean(lambda *a, s=slip: sparse_mean(*a, slip=s))
+
+
+def test_system_checkers_accept_a_registered_variant_and_name_the_slips():
+    from lgp_minimal import envs
+    from lgp_minimal.teaching.exercises import check_heavy_acrobot, check_tip_height_reward
+    from lgp_minimal.teaching.exercises.compare import CheckFailed
+
+    class HeavyAcrobotEnv(envs.AcrobotEnv):
+        env_id, link_mass_2 = "lgp/TestHeavyAcrobot-v0", 2.0
+
+    class FirstHeavy(envs.AcrobotEnv):
+        env_id, link_mass_1 = "lgp/TestFirstHeavy-v0", 2.0
+
+    class Unregistered(envs.AcrobotEnv):
+        env_id, link_mass_2 = "lgp/TestUnregistered-v0", 2.0
+
+    class SameId(envs.AcrobotEnv):
+        link_mass_2 = 2.0
+
+    envs.register(HeavyAcrobotEnv)
+    envs.register(FirstHeavy)
+    check_heavy_acrobot(HeavyAcrobotEnv)
+    for bad, match in ((FirstHeavy, "the first link is the heavy one"), (Unregistered, "not in lgp_minimal.envs.SYSTEMS"),
+                       (SameId, "still has the Acrobot's env_id"), (dict, "subclass of lgp_minimal.envs.AcrobotEnv")):
+        with pytest.raises(CheckFailed, match=match):
+            check_heavy_acrobot(bad)
+    for name in ("lgp/TestHeavyAcrobot-v0", "lgp/TestFirstHeavy-v0"):    # leave the registry as it was
+        envs.SYSTEMS.pop(name)
+
+    def reward(states, actions, slip=None):
+        c1, s1, c2, s2 = states[:, 0], states[:, 1], states[:, 2], states[:, 3]
+        c12 = {"sign": c1 * c2 + s1 * s2, "absolute": c2}.get(slip, c1 * c2 - s1 * s2)
+        y = -c1 - c12
+        return y if slip == "unscaled" else (y + 2.0) / 4.0
+
+    check_tip_height_reward(reward)
+    for slip, match in (("sign", "the sign of the product of sines"), ("absolute", "relative to the first link"),
+                        ("unscaled", "not shifted and scaled")):
+        with pytest.raises(CheckFailed, match=match):
+            check_tip_height_reward(lambda s, a, slip=slip: reward(s, a, slip))

@@ -13,7 +13,7 @@ from lgp_minimal.recipes import autoencoder_recipe, joint_recipe
 from lgp_minimal.trained_models import get_model
 
 MB = 1e6
-STORE_LIMIT_MB = 40          # the store is plain files in git
+STORE_LIMIT_MB = 45          # the store is plain files in git (three systems: 41.7 MB with the Acrobot's)
 
 
 def tiny_budget():

@@ -99,14 +99,16 @@ def test_fig_5_20_the_joint_model_beats_the_separate_one_for_every_stored_seed()
         assert refit[9] < joint[9], f"seed {seed}: the refit's 10-step error {refit[9]:.2f} vs {joint[9]:.2f}"
 
 
-@pytest.mark.parametrize("env_id, repeat", [(PENDULUM, 1), (CARTPOLE, 3)])
+@pytest.mark.parametrize("env_id, repeat", [(PENDULUM, 1), (CARTPOLE, 3), ("lgp/Acrobot-v0", 1)])
 def test_table_5_3_the_stored_gp_on_physical_states_predicts_one_step(env_id, repeat):
     model = stored(physical_gp_recipe(env_id, BUDGET, repeat))
     test = collect_rollouts(env_id, 5, BUDGET.dynamics_length, seed=2001, action_repeat=repeat, progress=False)
     S, A = test.states[:, :-1].reshape(-1, test.states.shape[-1]), test.actions.reshape(-1, test.actions.shape[-1])
     rmse = model.one_step_rmse(S, A, test.states[:, 1:].reshape(S.shape))
     change = float(np.sqrt(((test.states[:, 1:] - test.states[:, :-1]) ** 2).mean()))
-    if repeat == 1:                     # the thesis's Table 5.3 setting (no action repeat)
+    if env_id not in THESIS_RMSE:       # a system beyond the thesis: well below "no change"
+        assert rmse < 0.5 * change, (env_id, rmse, change)
+    elif repeat == 1:                   # the thesis's Table 5.3 setting (no action repeat)
         assert rmse < 0.2 * change and rmse < 2 * THESIS_RMSE[env_id], (env_id, rmse, change)
     else:                               # three environment steps at once: at least twice "no change"
         assert rmse < 0.5 * change, (env_id, rmse, change)

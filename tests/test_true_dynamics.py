@@ -11,7 +11,8 @@ from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
 @pytest.mark.parametrize("env_id,kwargs", [
     ("lgp/Pendulum-v0", {}), ("lgp/Pendulum-v0", {"mass": 0.2}),
     ("lgp/Pendulum-v0", {"invert_actions": True, "friction": 0.3}),
-    ("lgp/CartPole-v0", {}), ("lgp/CartPole-v0", {"invert_actions": True, "masspole": 0.3})])
+    ("lgp/CartPole-v0", {}), ("lgp/CartPole-v0", {"invert_actions": True, "masspole": 0.3}),
+    ("lgp/Acrobot-v0", {}), ("lgp/Acrobot-v0", {"invert_actions": True, "mass_2": 2.0})])
 def test_true_dynamics_and_reward_equal_the_environment(env_id, kwargs):
     env = gymnasium.make(env_id, **kwargs)
     base = env.unwrapped
@@ -19,7 +20,7 @@ def test_true_dynamics_and_reward_equal_the_environment(env_id, kwargs):
     rng = np.random.default_rng(0)
     low, high = base.action_space.low[0], base.action_space.high[0]
     for k in range(40):
-        base.reset(seed=k, options={"start": "uniform"} if env_id.endswith("Pendulum-v0") else None)
+        base.reset(seed=k, options={"start": base.starts[0]})          # the random start
         if env_id.endswith("CartPole-v0"):                  # far from the start, some at the walls
             base.state = rng.uniform([-2.3, -3, -np.pi, -6], [2.3, 3, np.pi, 6])
         obs = base.observe(base.state)
@@ -40,7 +41,7 @@ def test_true_dynamics_batches_and_checks_shapes():
     torch.testing.assert_close(out, s)                          # both equilibria stay put
     with pytest.raises(ValueError, match=r"\(B, 3\)"):
         model.predict_mean(torch.zeros(2, 2), torch.zeros(2, 1))
-    with pytest.raises(TypeError, match="Pendulum or CartPole"):
+    with pytest.raises(TypeError, match="book's environments"):
         TrueDynamics(gymnasium.make("CartPole-v1"))
 
 

@@ -25,7 +25,6 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import nbformat
 from tqdm import tqdm
@@ -33,9 +32,11 @@ from tqdm import tqdm
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
-from ..results import RESULTS_ENV_VAR, load_results, verdict
+from ..results import RESULTS_ENV_VAR, load_results, summary_tables
+from .chapters import chapter_title, read_first, select_chapters
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
+from .site import build_site
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
@@ -49,25 +50,6 @@ class ChapterRun:
     title: str
     seconds: float
     error: str | None = None
-
-
-def chapter_title(nb: nbformat.NotebookNode, fallback: str) -> str:
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            for line in cell.source.splitlines():
-                if line.startswith("#"):
-                    return line.lstrip("#").strip()
-    return fallback
-
-
-def read_first(nb: nbformat.NotebookNode) -> str:
-    """The chapter's own ``**Read first**:`` line (what to read before it), or ""."""
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            for paragraph in cell.source.split("\n\n"):
-                if paragraph.startswith("**Read first**"):
-                    return " ".join(paragraph.split(":", 1)[1].split())
-    return ""
 
 
 def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
@@ -99,20 +81,6 @@ def chapter_guide(book_dir: Path | None = None, build_dir: Path | None = None) -
             "models; a chapter that trains its models (`LGP_RETRAIN=1`) takes longer."
             if times else "Build the book once (`make book`) to see each chapter's time on your machine.")
     return "\n".join(rows) + "\n\n" + note
-
-
-def select_chapters(book_dir: Path, only: list[str] | None) -> list[Path]:
-    """Notebooks of ``book_dir`` in order; ``only`` keeps those whose name contains a given string."""
-    chapters = sorted(p for p in Path(book_dir).glob("*.ipynb"))
-    if not chapters:
-        raise SystemExit(f"no chapter notebooks in {book_dir}")
-    if not only:
-        return chapters
-    chosen = [p for p in chapters if any(o == p.stem or o in p.stem for o in only)]
-    if not chosen:
-        raise SystemExit(f"no chapter matches {only}; chapters are: "
-                         + ", ".join(p.stem for p in chapters))
-    return chosen
 
 
 def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Path,
@@ -229,13 +197,6 @@ def clean_progress_text(nb: nbformat.NotebookNode) -> None:
         cell.outputs = [o for o in cell.outputs if o.output_type != "stream" or o.text.strip()]
 
 
-def _md(v) -> str:
-    """A value as the text of a Markdown table cell."""
-    if v is None:
-        return ""
-    return (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/").replace("\n", " ")
-
-
 def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, target: Path) -> dict:
     """Record this build's chapters in ``chapter_times.json`` (keeping chapters built earlier)."""
     times = json.loads(target.read_text()) if target.exists() else {}
@@ -248,27 +209,8 @@ def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, 
     return times
 
 
-def summary_tables(results: list[dict], chapter_times: dict | None = None,
-                   link: Callable[[str], str] = str) -> list[str]:
-    """Markdown lines: every chapter's build (time, budget, device, status, when) and the total,
-    then every recorded row beside the thesis with its verdict (``results.verdict``). ``link``
-    turns a chapter's name into what its cell shows (e.g. a link to its page)."""
-    lines = []
-    if chapter_times:
-        lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
-        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
-                  f"{t['built']} |" for name, t in sorted(chapter_times.items())]
-        budgets = sorted({t["budget"] for t in chapter_times.values()})
-        total = sum(t["seconds"] for t in chapter_times.values())
-        lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
-    lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
-              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
-    return lines
-
-
 def write_summary(results: list[dict], target: Path, chapter_times: dict | None = None) -> None:
-    """SUMMARY.md: ``summary_tables``."""
+    """SUMMARY.md: ``results.summary_tables``."""
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text("\n".join(["# Results summary", "", *summary_tables(results, chapter_times)]) + "\n")
 
@@ -321,8 +263,6 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
 def publish_site(build_dir: Path, budget_name: str, device: str) -> str | None:
     """Render every executed chapter of ``build_dir`` (this build's and earlier ones') as the book
     site in ``build_dir/html``; returns None, or what went wrong."""
-    from .site import build_site
-
     try:
         index = build_site(build_dir, budget_name, device)
     except RuntimeError as exc:

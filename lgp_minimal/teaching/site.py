@@ -28,8 +28,8 @@ from pathlib import Path
 
 import nbformat
 
-from ..results import load_results
-from .book import chapter_title, summary_tables
+from ..results import load_results, summary_tables
+from .chapters import chapter_title
 
 PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
          ("Chapter 4: the method", ("04",)), ("Chapter 5: experiments", ("05",)),
@@ -37,6 +37,9 @@ PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
 # MathJax goes to the site's root through html_extra_path (Jupyter Book would link every script put
 # in _static into every page); Sphinx reads a relative mathjax_path from _static
 MATHJAX = "../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
+# myst-nb gives every figure its pixel width and height inline; the theme's max-width: 100% narrows
+# a wide figure to the column but kept the inline height, squashing it: keep the aspect instead
+FIGURE_CSS = "img { height: auto !important; max-width: 100%; }\n"
 
 
 def mathjax_dir() -> Path:
@@ -115,6 +118,7 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
     if src.exists():
         shutil.rmtree(src)
     (src / "_static").mkdir(parents=True)
+    (src / "_static" / "lgp.css").write_text(FIGURE_CSS)
     shutil.copytree(mathjax_dir(), src / "_extra" / "mathjax")
     titles = {}
     for path in notebooks:

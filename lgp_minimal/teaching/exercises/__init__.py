@@ -18,9 +18,11 @@ solutions/ by :mod:`lgp_minimal.teaching.exercise_generation`.
 - ``control``: 05_8, the reward model's data and one MPC step in latent space
 - ``transfer``: 05_9, transfer by new evidence and the plan error
 - ``sparse_gps``: 06_1, the collapsed bound's trace term and the sparse predictive mean
+- ``adding_a_system``: 06_2, an Acrobot variant through the registry and a reward on its encoding
 - ``compare``: shared by all: ``CheckFailed``, ``call_student`` and the comparison helpers
 - ``fixtures``: shared by Chapter 5's checkers: random images and a tiny latent model
 """
+from .adding_a_system import check_heavy_acrobot, check_tip_height_reward
 from .control import check_latent_mpc_action, check_reward_data
 from .environments_and_data import check_cartpole_reward, check_stack_frames
 from .gaussian_processes import check_mll, check_posterior, check_rbf
@@ -40,4 +42,5 @@ __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterio
            "check_svr_regression", "check_frame_errors", "check_dynamics_mean", "check_mean_propagation",
            "check_set_evidence",
            "check_image_errors", "check_reward_data", "check_latent_mpc_action", "check_update_evidence",
-           "check_plan_error", "check_trace_term", "check_sparse_mean"]
+           "check_plan_error", "check_trace_term", "check_sparse_mean", "check_heavy_acrobot",
+           "check_tip_height_reward"]

@@ -13,22 +13,22 @@ from .compare import DT, CheckFailed, call_student, compare
 
 
 def check_sod_terms(student_terms: Callable, n_cases: int = 6, seed: int = 10) -> None:
-    """Check ``student_terms(next_obs (B, 6, 64, 64), decoded (B, 6, 64, 64), logvar (B, J) or None,
-    states (B, J), actions (B, A), next_states (B, J), gp, n_total) -> (I, II, III)``: the three
+    """Check ``student_terms(next_obs (B, 6, 64, 64), decoded (B, 6, 64, 64), logvar (B, S) or None,
+    states (B, S), actions (B, A), next_states (B, S), gp, n_total) -> (I, II, III)``: the three
     terms of Eq. (4.4.15) with the subset-of-data scaling of Eqs. (4.4.17)-(4.4.19)."""
     from ...objectives import batch_mll, gaussian_entropy, gaussian_log_likelihood
 
     g = torch.Generator().manual_seed(seed)
     for case_no in range(n_cases):
-        B, J = int(torch.randint(3, 9, (1,), generator=g)), int(torch.randint(2, 5, (1,), generator=g))
+        B, S = int(torch.randint(3, 9, (1,), generator=g)), int(torch.randint(2, 5, (1,), generator=g))
         T = B * int(torch.randint(2, 20, (1,), generator=g))
         next_obs = torch.rand(B, 6, 64, 64, generator=g, dtype=DT)
         decoded = torch.rand(B, 6, 64, 64, generator=g, dtype=DT)
-        logvar = None if case_no % 2 == 0 else torch.randn(B, J, generator=g, dtype=DT)
-        s, a = torch.randn(B, J, generator=g, dtype=DT), torch.randn(B, 1, generator=g, dtype=DT)
-        s2 = s + 0.3 * torch.randn(B, J, generator=g, dtype=DT)
-        gp = GP(torch.cat([s, a], -1), s2, lengthscale=torch.rand(J, J + 1, generator=g, dtype=DT) + 0.5,
-                outputscale=torch.rand(J, generator=g, dtype=DT) + 0.3, noise=0.05)
+        logvar = None if case_no % 2 == 0 else torch.randn(B, S, generator=g, dtype=DT)
+        s, a = torch.randn(B, S, generator=g, dtype=DT), torch.randn(B, 1, generator=g, dtype=DT)
+        s2 = s + 0.3 * torch.randn(B, S, generator=g, dtype=DT)
+        gp = GP(torch.cat([s, a], -1), s2, lengthscale=torch.rand(S, S + 1, generator=g, dtype=DT) + 0.5,
+                outputscale=torch.rand(S, generator=g, dtype=DT) + 0.3, noise=0.05)
         with torch.no_grad():
             rec = T / B * gaussian_log_likelihood(next_obs, decoded).sum()
             ent = T / B * gaussian_entropy(logvar).sum() if logvar is not None else torch.zeros((), dtype=DT)
@@ -39,13 +39,13 @@ def check_sod_terms(student_terms: Callable, n_cases: int = 6, seed: int = 10) -
         if not (isinstance(got, (tuple, list)) and len(got) == 3):
             raise CheckFailed("return the three terms (I, II, III) as a tuple")
         got = [torch.as_tensor(v, dtype=DT).detach().reshape(()) for v in got]
-        case = f"B={B} of T={T} transitions, J={J}, {'probabilistic' if logvar is not None else 'Dirac'} encoder"
+        case = f"B={B} of T={T} transitions, S={S}, {'probabilistic' if logvar is not None else 'Dirac'} encoder"
         compare("term I (reconstruction)", got[0], rec, case, rtol=1e-6, atol=1e-6,
                 diagnoses={"the T / B factor is missing": rec * B / T,
                            "the factor 1/2 is missing": 2 * rec,
                            "the mean squared error is used instead of the sum": rec / next_obs[0].numel()})
         if logvar is not None:
-            hand = T / B * (0.5 * J * math.log(2 * math.pi * math.e) + 0.25 * logvar.sum(-1)).sum()
+            hand = T / B * (0.5 * S * math.log(2 * math.pi * math.e) + 0.25 * logvar.sum(-1)).sum()
             compare("term II (entropy)", got[1], ent, case, rtol=1e-6, atol=1e-6,
                     diagnoses={"the T / B factor is missing": ent * B / T,
                                "log sigma is used where Eq. (4.4.16) has log sigma^2": hand})

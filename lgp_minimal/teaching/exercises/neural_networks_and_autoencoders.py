@@ -11,17 +11,17 @@ from .compare import DT, call_student, compare, compare_grads
 
 
 def check_reparametrize(student_reparametrize: Callable, n_cases: int = 10, seed: int = 8) -> None:
-    """Check ``student_reparametrize(mean (B, J), logvar (B, J), eps (B, J)) -> z (B, J)``, the
+    """Check ``student_reparametrize(mean (B, S), logvar (B, S), eps (B, S)) -> z (B, S)``, the
     reparametrisation trick of Eq. (3.2.17), values and gradients."""
     g = torch.Generator().manual_seed(seed)
     for _ in range(n_cases):
-        B, J = (int(v) for v in torch.randint(1, 6, (2,), generator=g))
-        mean = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        logvar = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        eps = torch.randn(B, J, generator=g, dtype=DT)
+        B, S = (int(v) for v in torch.randint(1, 6, (2,), generator=g))
+        mean = torch.randn(B, S, generator=g, dtype=DT).requires_grad_()
+        logvar = torch.randn(B, S, generator=g, dtype=DT).requires_grad_()
+        eps = torch.randn(B, S, generator=g, dtype=DT)
         expected = mean + torch.exp(0.5 * logvar) * eps
         got = call_student(student_reparametrize, mean, logvar, eps)
-        case = f"B={B}, J={J}"
+        case = f"B={B}, S={S}"
         with torch.no_grad():
             diagnoses = {"the variance exp(logvar) scales eps instead of the standard deviation":
                          mean + logvar.exp() * eps,
@@ -42,19 +42,19 @@ def check_vae_loss(student_vae_loss: Callable, n_cases: int = 6, seed: int = 9) 
 
     g = torch.Generator().manual_seed(seed)
     for _ in range(n_cases):
-        B, J = int(torch.randint(1, 4, (1,), generator=g)), int(torch.randint(2, 6, (1,), generator=g))
+        B, S = int(torch.randint(1, 4, (1,), generator=g)), int(torch.randint(2, 6, (1,), generator=g))
         beta = float([0.0, 0.1, 1.0, 10.0][int(torch.randint(0, 4, (1,), generator=g))])
         torch.manual_seed(int(torch.randint(0, 10**6, (1,), generator=g)))
-        decoder = Decoder(J, width=4).double()
+        decoder = Decoder(S, width=4).double()
         obs = torch.rand(B, 6, 64, 64, generator=g, dtype=DT)
-        mean = torch.randn(B, J, generator=g, dtype=DT).requires_grad_()
-        logvar = (0.5 * torch.randn(B, J, generator=g, dtype=DT)).requires_grad_()
-        eps = torch.randn(B, J, generator=g, dtype=DT)
+        mean = torch.randn(B, S, generator=g, dtype=DT).requires_grad_()
+        logvar = (0.5 * torch.randn(B, S, generator=g, dtype=DT)).requires_grad_()
+        eps = torch.randn(B, S, generator=g, dtype=DT)
         z = mean + torch.exp(0.5 * logvar) * eps
         rec, kl = bce(decoder.logits(z), obs), gaussian_kl(mean, logvar)
         expected = rec + beta * kl
         got = call_student(student_vae_loss, obs, decoder, mean, logvar, eps, beta)
-        case = f"B={B}, J={J}, beta={beta:g}"
+        case = f"B={B}, S={S}, beta={beta:g}"
         with torch.no_grad():
             diagnoses = {"the KL has the wrong sign": rec - beta * kl,
                          "the KL misses its factor 1/2": rec + 2 * beta * kl,

@@ -35,24 +35,24 @@ def check_reconstruction_error(student_error: Callable, n_cases: int = 10, seed:
 
 
 def check_svr_regression(student_regression: Callable, n_cases: int = 3, seed: int = 21) -> None:
-    """Check ``student_regression(train_latents (N, J), train_states (N, S), test_latents (M, J),
-    test_states (M, S)) -> float`` against ``metrics.svr_regression_error``: one RBF SVR per state
+    """Check ``student_regression(train_latents (N, S), train_states (N, P), test_latents (M, S),
+    test_states (M, P)) -> float`` against ``metrics.svr_regression_error``: one RBF SVR per state
     dimension on standardised latents, the RMSE over test points and dimensions."""
     from sklearn.svm import SVR
 
     rng = np.random.default_rng(seed)
     for _ in range(n_cases):
-        N, M, J, S = 80, 40, 3, 3
-        scale = rng.uniform(5, 50, size=J)                      # learned latents have any scale
-        z, zt = rng.normal(size=(N, J)) * scale, rng.normal(size=(M, J)) * scale
-        W = rng.normal(size=(J, S))
+        N, M, S, P = 80, 40, 3, 3
+        scale = rng.uniform(5, 50, size=S)                      # learned latents have any scale
+        z, zt = rng.normal(size=(N, S)) * scale, rng.normal(size=(M, S)) * scale
+        W = rng.normal(size=(S, P))
         s, st = np.tanh(z / scale @ W), np.tanh(zt / scale @ W)
         expected = svr_regression_error(z, s, zt, st, max_train=None)
         got = float(call_student(student_regression, z, s, zt, st))
-        raw = np.stack([SVR().fit(z, s[:, d]).predict(zt) for d in range(S)], 1)
+        raw = np.stack([SVR().fit(z, s[:, d]).predict(zt) for d in range(P)], 1)
         per_dim = svr_regression_error(z, s, zt, st, max_train=None, per_dimension=True)
         compare("the regression error", torch.tensor(got, dtype=DT), torch.tensor(expected, dtype=DT),
-                f"N={N} train and M={M} test points, J={J} latent and S={S} state dimensions", rtol=1e-6,
+                f"N={N} train and M={M} test points, S={S} latent and P={P} state dimensions", rtol=1e-6,
                 diagnoses={"the latents are not standardised with the train statistics first (their "
                            "scale is arbitrary)": torch.tensor(np.sqrt(((raw - st) ** 2).mean()), dtype=DT),
                            "the RMSEs of the dimensions are averaged instead of one RMSE over all "

@@ -1,0 +1,50 @@
+"""Where a number or a model came from: this machine and this library's code, in words.
+
+The store's manifest (``trained_models``), the experiment records (``results``) and the chapters'
+model tables name the machine and the code that produced them with :func:`machine` and
+:func:`code_version`; only the standard library, torch and git are needed for that.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+from pathlib import Path
+
+import torch
+
+
+def cpu_model() -> str:
+    """The processor's name (e.g. "AMD EPYC", "Intel(R) Xeon(R) ..."), or the architecture where
+    the system does not say: torch's CPU kernels differ in speed between vendors, so a time
+    means little without it."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> str:
+    """This machine in words (for the manifest, the experiment records and the chapters' model
+    tables): the processor, its cores and torch's threads."""
+    return (f"{cpu_model()}, {platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
+            f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
+
+
+def code_version() -> str:
+    """The git commit of the library (with "+changes" if the tree differs from it), or its version."""
+    from . import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "lgp_minimal"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return f"lgp_minimal {__version__}, commit {commit[:12]}" + (" +changes" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return f"lgp_minimal {__version__}"
