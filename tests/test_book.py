@@ -98,6 +98,23 @@ def test_site_check_names_raw_tables_and_tracebacks(tmp_path):
                         "page.html: a Markdown table shown as raw pipe text", "page.html: an output holds a traceback"]
 
 
+def test_site_check_names_a_squashed_figure(tmp_path):
+    from PIL import Image
+
+    from lgp_minimal.teaching.site import _chromium, check_site
+    if _chromium() is None:
+        pytest.skip("no Chromium on this machine (.ci/run installs it)")
+    Image.new("RGB", (400, 100), "white").save(tmp_path / "wide.png")
+    page = ('<html><body><div class="bd-sidebar-primary"></div><main>'
+            '<img src="wide.png" style="width: 400px; height: 100px; max-width: 100px">'    # myst-nb's sizes,
+            '<img src="wide.png" style="width: 200px; height: 50px"></main>'                # narrowed; kept
+            '<div class="prev-next-area"></div></body></html>')
+    (tmp_path / "page.html").write_text(page)
+    assert check_site(tmp_path, tmp_path / "shots") == [
+        "page.html: figure 1 is drawn 100 x 100 px, its image is 400 x 100 (squashed)"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["page.html", "shots", "wide.png"]   # no copy left
+
+
 def test_verdicts_beside_the_thesis():
     from lgp_minimal.results import verdict
     assert verdict({"value": 22.9, "thesis": 22.43}, "cpu") == "reproduced (within 10%)"

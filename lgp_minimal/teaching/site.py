@@ -40,6 +40,12 @@ MATHJAX = "../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
 # myst-nb gives every figure its pixel width and height inline; the theme's max-width: 100% narrows
 # a wide figure to the column but kept the inline height, squashing it: keep the aspect instead
 FIGURE_CSS = "img { height: auto !important; max-width: 100%; }\n"
+# what check_site adds to a copy of each page: every figure's file size and drawn size, after loading
+MEASURE_FIGURES = ("<script>window.addEventListener('load', function () {"
+                   "document.querySelectorAll('main img').forEach(function (im) {"
+                   "im.setAttribute('data-lgp-size', [im.naturalWidth, im.naturalHeight, im.clientWidth,"
+                   " im.clientHeight].join(' '));});});</script>")
+SQUASH_TOLERANCE = 0.03      # a figure drawn at an aspect this far (relative) from its file's is squashed
 
 
 def mathjax_dir() -> Path:
@@ -209,7 +215,9 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
     nothing can come from the internet) and return what a reader would find wrong: a script,
     stylesheet or image that is not in the built folder, mathematics left as raw TeX, a Markdown
     table left as raw pipe text, a traceback in an output, a link to a page that is not in the
-    site, a page without the table of contents or previous / next links. Writes a screenshot of each page to
+    site, a figure drawn at another aspect ratio than its image's (squashed; measured in a copy of
+    the page at Chromium's default window, 800 px wide), a page without the table of contents or
+    previous / next links. Writes a screenshot of each page to
     ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
     import re
     from urllib.parse import unquote, urlparse
@@ -254,6 +262,28 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
             problems.append(f"{page.name}: a Markdown table shown as raw pipe text")
         if "Traceback (most recent call last)" in text or re.search(r'class="[^"]*\btraceback\b', dom):
             problems.append(f"{page.name}: an output holds a traceback")
+        problems += _squashed_figures(browser, flags, page, timeout)
         if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
             problems.append(f"{page.name}: no table of contents or previous / next links")
     return problems
+
+
+def _squashed_figures(browser: str, flags: list[str], page: Path, timeout: int) -> list[str]:
+    """The figures of ``page`` that a browser draws at another aspect ratio than their image's:
+    a copy of the page beside it with :data:`MEASURE_FIGURES` added is opened and its sizes read."""
+    import re
+
+    copy = page.with_name(f".measure-{page.name}")
+    html = page.read_text(errors="replace")
+    copy.write_text(html.replace("</body>", MEASURE_FIGURES + "</body>") if "</body>" in html else html + MEASURE_FIGURES)
+    try:
+        dom = subprocess.run([browser, *flags, "--dump-dom", copy.resolve().as_uri()], capture_output=True,
+                             text=True, timeout=timeout).stdout
+    finally:
+        copy.unlink(missing_ok=True)
+    out = []
+    for number, size in enumerate(re.findall(r'data-lgp-size="([0-9 ]+)"', dom), 1):
+        nw, nh, rw, rh = (int(v) for v in size.split())
+        if min(nw, nh, rw, rh) > 0 and abs((rw / rh) / (nw / nh) - 1) > SQUASH_TOLERANCE:
+            out.append(f"{page.name}: figure {number} is drawn {rw} x {rh} px, its image is {nw} x {nh} (squashed)")
+    return out
