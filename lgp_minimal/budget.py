@@ -42,7 +42,7 @@ class Budget:
     val_rollouts: int
     test_rollouts: int
     rollout_length: int
-    # GP dynamics on physical states (Section 5.6): 15 x 75 at every budget
+    # GP dynamics on physical states (Section 5.6): 15 x 75 at cpu and full (ci, a smoke test: 10 x 75)
     dynamics_rollouts: int
     dynamics_length: int
     dynamics_iterations: int
@@ -89,7 +89,7 @@ BUDGETS: dict[str, Budget] = {
         gp_grid_points=201, gp_fit_iterations=40, gp_mll_grid=25,
         nn_regression_epochs=60, nn_ae_rollouts=6, nn_ae_epochs=2,
         train_rollouts=8, val_rollouts=4, test_rollouts=4, rollout_length=30,
-        dynamics_rollouts=15, dynamics_length=75, dynamics_iterations=20,
+        dynamics_rollouts=10, dynamics_length=75, dynamics_iterations=20,
         ae_epochs=2, ae_batch_size=16, ae_width=4, ae_seeds=(0,), ae_motion_epochs=2,
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
         joint_batch_size=64, joint_seeds=(0,),

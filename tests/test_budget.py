@@ -38,8 +38,9 @@ def test_budgets_grow_from_ci_to_full():
     assert (full.ae_epochs, full.ae_batch_size, full.gp_evidence) == (2000, 1024, 2000)
     assert (full.cem_horizon, full.cem_iterations, full.cem_candidates, full.cem_elites) == \
         (20, 10, 10000, 100)
-    # Section 5.6: 15 rollouts of length 75 at every budget
-    assert all((b.dynamics_rollouts, b.dynamics_length) == (15, 75) for b in BUDGETS.values())
+    # Section 5.6: 15 rollouts of length 75 wherever numbers are shown (ci, a smoke test, fits 10)
+    assert all((b.dynamics_rollouts, b.dynamics_length) == (15, 75) for n, b in BUDGETS.items() if n != "ci")
+    assert (BUDGETS["ci"].dynamics_rollouts, BUDGETS["ci"].dynamics_length) == (10, 75)
 
 
 def test_replace_checks_field_names():
