@@ -46,8 +46,7 @@ def model_errors(budget, device=None) -> dict:
     _, _, test = rollouts(joint.config["data"], progress=False)
     image = latent_multistep_errors(latent.model, test, min(HORIZON, test.length))["image_sse"]
     s, a, s_next = transitions(test.states, test.actions)
-    with torch.no_grad():
-        rmse = (gp.model.predict_mean(s, a) - s_next).square().mean(0).sqrt()
+    rmse = gp.model.one_step_rmse(s, a, s_next, per_dimension=True)
     return {"quantity": "Acrobot, joint model: image error 10 steps ahead (test sequences)",
             "value": float(image[-1]), "thesis": None,
             "note": f"1 step {image[0]:.1f}; the physical GP's one-step RMSE per coordinate "

@@ -168,11 +168,14 @@ class GPDynamics(nn.Module):
         with torch.no_grad():
             return gp.predict_mean(self._inputs(states, actions), dtype=dtype, block=block)
 
-    def one_step_rmse(self, states, actions, next_states) -> float:
-        """Root mean squared error of the predicted mean over points and state dimensions."""
+    def one_step_rmse(self, states, actions, next_states, per_dimension: bool = False):
+        """Root mean squared error of the predicted mean over points and state dimensions (a
+        float), or with ``per_dimension`` over points only (an (S,) numpy array)."""
         target = torch.as_tensor(next_states, dtype=torch.float64)
         predicted = self.predict_mean(states, actions)                      # (B, S)
         if target.shape != predicted.shape:
             raise ValueError(f"next_states must be {tuple(predicted.shape)} like the predictions "
                              f"for these states and actions, got shape {tuple(target.shape)}")
+        if per_dimension:
+            return (predicted - target).square().mean(0).sqrt().detach().numpy()
         return (predicted - target).square().mean().sqrt().item()

@@ -114,7 +114,7 @@ def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, d
                      "round_first_up": [first_up(r) for r in rounds],
                      "evidence": int(latent.model.require_gp().train_x.shape[0])}
         model, reward = latent.model, latent.reward
-    runs = run_episodes(env, model, reward, budget, **({"action_repeat": repeat} if repeat > 1 else {}))
+    runs = run_episodes(env, model, reward, budget, action_repeat=repeat)
     data = {**summarise(runs), "machine": machine(), **extra}
     thesis_returns = thesis_returns or {}
     if latent is None:

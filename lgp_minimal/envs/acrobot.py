@@ -50,6 +50,13 @@ def tip_position(cos1, sin1, cos12, sin12, l1=1.0, l2=1.0):
     return l1 * sin1 + l2 * sin12, -l1 * cos1 - l2 * cos12
 
 
+def observed_tip(states, l1=1.0, l2=1.0):
+    """(x, y) of the tip from observed states (..., 6) [cos theta1, sin theta1, cos theta2,
+    sin theta2, ...], by the angle-sum identities (no angle recovered)."""
+    c1, s1, c2, s2 = states[..., 0], states[..., 1], states[..., 2], states[..., 3]
+    return tip_position(c1, s1, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2, l1, l2)
+
+
 def acrobot_reward(theta1, theta2, l1=1.0, l2=1.0, margin: float = REWARD_MARGIN):
     """The swing-up reward of physical angles (numpy): ``tolerance_reward`` of the tip's distance
     to (0, l1 + l2)."""
@@ -172,9 +179,7 @@ class AcrobotEnv(FrameEnv):
 
     def model_reward(self, states, actions) -> torch.Tensor:
         """``acrobot_reward`` on observed states (..., 6) (the action does not enter)."""
-        s = torch.as_tensor(states)
-        c1, s1, c2, s2 = s[..., 0], s[..., 1], s[..., 2], s[..., 3]
-        x, y = tip_position(c1, s1, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2, self.link_length_1, self.link_length_2)
+        x, y = observed_tip(torch.as_tensor(states), self.link_length_1, self.link_length_2)
         reach = self.link_length_1 + self.link_length_2
         return tolerance_reward(torch.sqrt(x**2 + (y - reach) ** 2))
 

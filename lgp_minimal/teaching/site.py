@@ -234,8 +234,7 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
     pages = [p for p in sorted(html_dir.glob("*.html")) if p.name not in ("genindex.html", "search.html")]
     for page in pages:
         url = page.resolve().as_uri()
-        dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True,
-                             timeout=timeout).stdout
+        dom = _measured_dom(browser, flags, page, timeout)
         subprocess.run([browser, *flags, "--window-size=1400,2000", f"--screenshot={shots / (page.stem + '.png')}", url],
                        capture_output=True, timeout=timeout)
         if not dom:
@@ -262,25 +261,29 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
             problems.append(f"{page.name}: a Markdown table shown as raw pipe text")
         if "Traceback (most recent call last)" in text or re.search(r'class="[^"]*\btraceback\b', dom):
             problems.append(f"{page.name}: an output holds a traceback")
-        problems += _squashed_figures(browser, flags, page, timeout)
+        problems += _squashed_figures(page, dom)
         if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
             problems.append(f"{page.name}: no table of contents or previous / next links")
     return problems
 
 
-def _squashed_figures(browser: str, flags: list[str], page: Path, timeout: int) -> list[str]:
-    """The figures of ``page`` that a browser draws at another aspect ratio than their image's:
-    a copy of the page beside it with :data:`MEASURE_FIGURES` added is opened and its sizes read."""
-    import re
-
+def _measured_dom(browser: str, flags: list[str], page: Path, timeout: int) -> str:
+    """The DOM of ``page`` after loading, read from a copy beside it with :data:`MEASURE_FIGURES`
+    added (every figure then carries its file size and drawn size); the copy is removed."""
     copy = page.with_name(f".measure-{page.name}")
     html = page.read_text(errors="replace")
     copy.write_text(html.replace("</body>", MEASURE_FIGURES + "</body>") if "</body>" in html else html + MEASURE_FIGURES)
     try:
-        dom = subprocess.run([browser, *flags, "--dump-dom", copy.resolve().as_uri()], capture_output=True,
-                             text=True, timeout=timeout).stdout
+        return subprocess.run([browser, *flags, "--dump-dom", copy.resolve().as_uri()], capture_output=True,
+                              text=True, timeout=timeout).stdout
     finally:
         copy.unlink(missing_ok=True)
+
+
+def _squashed_figures(page: Path, dom: str) -> list[str]:
+    """The figures that the measured ``dom`` of ``page`` draws at another aspect ratio than their image's."""
+    import re
+
     out = []
     for number, size in enumerate(re.findall(r'data-lgp-size="([0-9 ]+)"', dom), 1):
         nw, nh, rw, rh = (int(v) for v in size.split())

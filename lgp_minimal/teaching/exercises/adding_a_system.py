@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from ... import envs
-from ...envs.acrobot import AcrobotEnv, tip_position
+from ...envs.acrobot import AcrobotEnv, observed_tip
 from ...true_dynamics import TrueDynamics
 from .compare import DT, CheckFailed, call_student, compare
 
@@ -67,9 +67,7 @@ def check_heavy_acrobot(student_cls, n_cases: int = 40, seed: int = 62) -> None:
 
 def tip_height_reward(states: torch.Tensor) -> torch.Tensor:
     """The reference: (y_tip + 2) / 4 of observed Acrobot states (..., 6), 0 hanging, 1 upright."""
-    c1, s1, c2, s2 = (states[..., k] for k in range(4))
-    _, y = tip_position(c1, s1, c1 * c2 - s1 * s2, s1 * c2 + c1 * s2)
-    return (y + 2.0) / 4.0
+    return (observed_tip(states)[1] + 2.0) / 4.0
 
 
 def check_tip_height_reward(student_reward: Callable, n_cases: int = 200, seed: int = 63) -> None:
