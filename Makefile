@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 BUDGET ?= cpu
 DEVICE ?=
 
-.PHONY: book test models exercises bench jupyter clean
+.PHONY: book test models exercises release bench jupyter clean
 
 $(BIN)/.installed: requirements.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,11 +18,12 @@ book: $(BIN)/.installed
 
 ## make test [TEST_WORKERS=n]: the whole suite (library units, notebooks through nbval at the ci
 ## budget, exercises), one pytest-xdist worker per core (default), each running whole files with
-## one torch thread; TEST_WORKERS=0 runs it in one process
+## one torch thread; TEST_WORKERS=0 runs it in one process. In a student release (no solutions/) the
+## tests that need the solutions skip
 TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; print(os.cpu_count() or 1)")
 test: $(BIN)/.installed
 	MPLBACKEND=Agg SDL_VIDEODRIVER=dummy LGP_BUDGET=ci $(if $(filter-out 0 1,$(TEST_WORKERS)),OMP_NUM_THREADS=1) \
-		$(BIN)/python -m pytest tests book solutions --nbval-lax --nbval-current-env -p no:cacheprovider \
+		$(BIN)/python -m pytest tests book $(wildcard solutions) --nbval-lax --nbval-current-env -p no:cacheprovider \
 		$(if $(filter-out 0,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile)
 
 ## make models [BUDGET=cpu] [DEVICE=cuda]: retrain the stored models from scratch into models/
@@ -33,6 +34,10 @@ models: $(BIN)/.installed
 exercises: $(BIN)/.installed
 	$(BIN)/python -m lgp_minimal exercises
 
+## make release: zip the repository for students, without solutions/ (build/lgp-student-release.zip)
+release: $(BIN)/.installed
+	$(BIN)/python -m lgp_minimal release
+
 ## make bench: the benchmarks, the MLL and SGPR bounds beside GPyTorch (installs gpytorch into the venv)
 bench: $(BIN)/.installed
 	$(BIN)/python -m pip install -r requirements-bench.txt
@@ -42,9 +47,9 @@ bench: $(BIN)/.installed
 	$(BIN)/python benchmarks/moment_matching.py
 	$(BIN)/python benchmarks/cem_action.py
 
-## make jupyter: open the chapters in JupyterLab
+## make jupyter: JupyterLab at the repository root (book/, exercises/ and your copies in work/)
 jupyter: $(BIN)/.installed
-	$(BIN)/jupyter lab book
+	$(BIN)/jupyter lab --ServerApp.root_dir=.
 
 clean:
 	rm -rf build results

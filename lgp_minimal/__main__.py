@@ -1,11 +1,12 @@
-"""Command line: ``python -m lgp_minimal book | site-check | models | exercises``.
+"""Command line: ``python -m lgp_minimal book | site-check | models | exercises | grade | release``.
 
     python -m lgp_minimal book [--budget ci|cpu|full] [--device cpu|cuda] [--only CHAPTER ...]
     python -m lgp_minimal site-check [--build-dir build]
     python -m lgp_minimal models [--budget cpu] [--only NAME ...] [--check] [--device cuda]
     python -m lgp_minimal exercises [--check] [--force]
     python -m lgp_minimal exercises start CHAPTER [--into work]
-    python -m lgp_minimal grade SUBMISSIONS [--timeout 120] [--out grades.csv]
+    python -m lgp_minimal grade SUBMISSIONS [--timeout 120] [--out grades.csv] [--rubric marks.csv]
+    python -m lgp_minimal release [OUT.zip]
 """
 from __future__ import annotations
 
@@ -64,7 +65,15 @@ def main(argv: list[str] | None = None) -> int:
     gr.add_argument("--timeout", type=int, default=120, help="seconds per cell before it is interrupted")
     gr.add_argument("--out", type=Path, default=None,
                     help="the CSV (default: SUBMISSIONS-grades.csv beside the folder); never inside the "
-                         "submissions, never over a file that is not an earlier grades.csv")
+                         "submissions, never over a file that is not an earlier grades.csv; the gradebook "
+                         "X-gradebook.csv and the feedback folder X-feedback/ are named after it")
+    gr.add_argument("--rubric", type=Path, default=None,
+                    help="the written questions' points, entered by hand (default: X-rubric.csv beside the "
+                         "CSV; the first run writes it as a template with every answer to mark)")
+    rel = sub.add_parser("release", help="zip the repository for students: every tracked file without solutions/ "
+                         "(refused while an exercise is out of date; never over an existing file)")
+    rel.add_argument("out", nargs="?", type=Path, default=REPO_ROOT / "build" / "lgp-student-release.zip",
+                     help="the zip to write (default: build/lgp-student-release.zip)")
     args = parser.parse_args(argv)
     if any(not str(o).strip() for o in (getattr(args, "only", None) or [])):
         parser.error("--only needs non-empty names (an empty one would match everything); "
@@ -86,15 +95,26 @@ def main(argv: list[str] | None = None) -> int:
         except NotWritableError as err:
             parser.error(str(err))
     if args.command == "grade":
-        from .teaching.grading import default_out, grade, summary_table
+        from .teaching.gradebook import summary_table
+        from .teaching.grading import companions, default_out, grade
 
         try:
-            rows = grade(args.submissions, args.solutions_dir, args.out, args.timeout)
+            rows = grade(args.submissions, args.solutions_dir, args.out, args.timeout, rubric=args.rubric)
         except ValueError as err:
             parser.error(str(err))
+        out = args.out or default_out(args.submissions)
         print(summary_table(rows))
-        print(f"\none row per check: {args.out or default_out(args.submissions)}")
+        print(f"\none row per check: {out}\none row per student (for an LMS gradebook): "
+              f"{companions(out)['gradebook']}")
         return 130 if rows and rows[-1].check == "interrupted" else 0
+    if args.command == "release":
+        from .teaching.release import make_release
+
+        try:
+            make_release(args.out, REPO_ROOT)
+        except ValueError as err:
+            parser.error(str(err))
+        return 0
     if args.command == "site-check":
         from .teaching.site import check_site
 

@@ -524,6 +524,7 @@ def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
         check_plan_error(mutating)
 
 
+@pytest.mark.needs_solutions
 def test_a_truncated_notebook_is_named_and_the_others_are_regenerated(tmp_path, capsys):
     import shutil
 

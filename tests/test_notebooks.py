@@ -30,6 +30,7 @@ def test_committed_notebooks_are_output_free(path):
     assert not dirty, f"{path.name}: cells {dirty} carry outputs; clear them before committing"
 
 
+@pytest.mark.needs_solutions
 def test_exercises_are_generated_from_solutions():
     stale = generate_exercises(ROOT / "solutions", ROOT / "exercises", check=True)
     assert not stale, f"stale: {stale}; run python -m lgp_minimal exercises"
@@ -62,3 +63,32 @@ def test_every_exercise_check_fails_before_it_is_solved(path, kernel):
                 f"check cell {i - 1} of {path.name} fails with {errors[0].ename}, not the exercise's error"
         else:
             assert not errors, f"cell {i - 1} of {path.name} (not a check) fails: {errors[0].ename}"
+
+
+@pytest.mark.parametrize("path", EXERCISES, ids=lambda p: p.name)
+def test_every_exercise_is_in_the_course_guide_and_its_chapter(path):
+    stem = path.stem                                   # e.g. 05_8_control_exercises
+    assert f"`{stem}`" in (ROOT / "docs" / "teaching.md").read_text(), f"docs/teaching.md gives {stem} no week"
+    assert f"`exercises/{path.name}`" in (ROOT / "docs" / "chapters.md").read_text(), f"docs/chapters.md lacks {path.name}"
+    chapter = ROOT / "book" / f"{stem[:-len('_exercises')]}.ipynb"
+    text = "".join(c.source for c in nbformat.read(chapter, as_version=4).cells if c.cell_type == "markdown")
+    assert f"exercises/{path.name}" in text, f"{chapter.name} does not point to its exercises"
+
+
+@pytest.mark.needs_solutions
+def test_every_written_question_and_instructor_check_is_tagged_for_the_grader():
+    """A rubric in a solution region makes a written question (tag `written`, its points); a check
+    tagged `hidden` is a check (tag `check`), and no exercise holds one."""
+    import re
+    for path in sorted((ROOT / "solutions").glob("*.ipynb")):
+        for k, cell in enumerate(nbformat.read(path, as_version=4).cells):
+            tags = cell.metadata.get("tags", [])
+            found = re.search(r"\*Rubric \((\d+(?:\.\d+)?) points?\b", cell.source)
+            if cell.cell_type == "markdown" and found:
+                assert "written" in tags and cell.metadata.get("points") == float(found.group(1)), (path.name, k)
+            if "written" in tags:
+                assert found, (path.name, k, "a written question without its rubric")
+            if "hidden" in tags:
+                assert "check" in tags, (path.name, k)
+    for path in EXERCISES:
+        assert not any("hidden" in c.metadata.get("tags", []) for c in nbformat.read(path, as_version=4).cells)

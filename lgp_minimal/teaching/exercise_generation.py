@@ -13,6 +13,11 @@ blank that is merely *out of date* with ``solutions/`` (rewritten) from one that
 (left alone unless ``force``, and then backed up to ``exercises/.backup/`` first). Students work in
 their own copies: :func:`start_exercise` (``python -m lgp_minimal exercises start 03_3``) copies a
 blank into ``work/``, which git ignores, and never overwrites a copy that exists.
+
+Two cell tags matter to grading (:mod:`.grading`): ``check`` marks an official check (its
+``points`` in the cell's metadata), and a check also tagged ``hidden`` is the instructor's alone:
+:func:`make_exercise` leaves it out of the exercise, and ``grade`` runs it. A markdown cell tagged
+``written`` is a written question, marked by hand against its rubric (:mod:`.rubric`).
 """
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ import nbformat
 
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 CELL_KEY = "lgp_exercise_cell"     # each generated cell's place in its solution notebook (for grading)
+HIDDEN_TAG = "hidden"              # an instructor-only check: in solutions/, never in the exercise
 
 
 HINT, SECOND_HINT = "# Hint:", "# Hint 2:"
@@ -87,12 +93,19 @@ def sources_fingerprint(nb: nbformat.NotebookNode) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def is_hidden(cell) -> bool:
+    """An instructor-only check (tagged ``hidden``): run by ``grade``, never shipped."""
+    return HIDDEN_TAG in cell.get("metadata", {}).get("tags", [])
+
+
 def make_exercise(solution: nbformat.NotebookNode) -> nbformat.NotebookNode:
-    """The student version of a solution notebook: regions replaced, outputs cleared, and the
-    fingerprint of its sources recorded."""
+    """The student version of a solution notebook: regions replaced, instructor-only checks left
+    out, outputs cleared, and the fingerprint of its sources recorded."""
     nb = nbformat.from_dict(solution)
     cells = []
     for i, cell in enumerate(nb.cells):
+        if is_hidden(cell):
+            continue
         cell.metadata[CELL_KEY] = i
         hints = second_hints(cell.source) if cell.cell_type == "code" else []
         if cell.cell_type in ("code", "markdown"):

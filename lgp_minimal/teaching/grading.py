@@ -20,13 +20,18 @@
    per cell, past errors, crashes and endless loops (an interrupted cell fails, the next ones
    still run); every process the notebook started is ended before its scores are read;
 5. scores each official check: its ``points`` (cell metadata, default 1) if it passed, else 0 with
-   the error's message.
+   the error's message; instructor-only checks (tagged ``hidden`` in the solution, absent from the
+   exercise) run and score like the others;
+6. adds the written questions' points from the rubric file (:mod:`.rubric`), and keeps the
+   executed notebook with its scores as the student's feedback (:mod:`.feedback`).
 
-It writes ``grades.csv`` (student, notebook, check, points, max, message) once, atomically, after
-every submission's processes are gone, and returns the rows; ``summary_table`` gives the points per
-student and notebook. Ctrl-C or SIGTERM stops grading and writes the rows graded so far with a
-row saying after how many notebooks it stopped. The library's files are hashed before grading and
-after each submission: a submission that changed them stops the grading with its name.
+It writes, beside the submissions folder and once every submission's processes are gone:
+``SUBMISSIONS-grades.csv`` (student, notebook, check, points, max, message: one row per check,
+atomically), ``SUBMISSIONS-gradebook.csv`` (one row per student, :mod:`.gradebook`),
+``SUBMISSIONS-feedback/`` and, the first time, the rubric template ``SUBMISSIONS-rubric.csv``.
+Ctrl-C or SIGTERM stops grading and writes what was graded so far, with a row saying after how
+many notebooks it stopped. The library's files are hashed before grading and after each
+submission: a submission that changed them stops the grading with its name.
 """
 from __future__ import annotations
 
@@ -48,9 +53,12 @@ from pathlib import Path
 import nbformat
 
 from ..files import atomic_write
-from .exercise_generation import CELL_KEY
+from .exercise_generation import CELL_KEY, is_hidden
+from .feedback import GUARD_KEY, FeedbackFolder, check_folder, feedback_notebook
+from .gradebook import check_gradebook_path, exercise_name, gradebook_csv
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
+from .rubric import Question, answer, read_marks, template, written_questions
 from .sandbox import isolation, kernel_prefix
 
 CHECK_TAG = "check"
@@ -68,6 +76,18 @@ class Grade:
     message: str
 
 
+@dataclass
+class GradedNotebook:
+    """What grading one notebook gives: its rows, the notebook as it ran (None if the submission
+    could not be read), the submission as handed in, the solution's written questions, and the
+    token its checks printed."""
+    rows: list[Grade]
+    executed: nbformat.NotebookNode | None = None
+    submission: nbformat.NotebookNode | None = None
+    questions: tuple[Question, ...] = ()
+    token: str = ""
+
+
 def _is_check(cell) -> bool:
     return CHECK_TAG in cell.get("metadata", {}).get("tags", [])
 
@@ -82,7 +102,8 @@ def with_official_checks(submission: nbformat.NotebookNode,
     """The submission with its check cells replaced by the solution's: every cell tagged ``check``
     or standing where a check stood is dropped, and each official check goes back before the first
     kept cell that came after it in the exercise (or, for a notebook without the cells' places,
-    where its k-th check cell was)."""
+    where its k-th check cell was, with the instructor-only checks that follow that check in the
+    solution)."""
     checks = official_checks(solution)
     nb = copy.deepcopy(submission)
     pending = [(k, i, _graded(official, k)) for k, (i, official) in enumerate(checks)]
@@ -98,9 +119,17 @@ def with_official_checks(submission: nbformat.NotebookNode,
             cells.append(c)
     else:
         for c in nb.cells:
+            if is_hidden(c):                          # a solution graded as it is: its own copy goes
+                continue
             if not _is_check(c):
                 cells.append(c)
-            elif pending:
+                continue
+            hidden_next = lambda: pending and is_hidden(checks[pending[0][0]][1])
+            while hidden_next():                      # instructor-only checks before this one
+                cells.append(pending.pop(0)[2])
+            if pending:                               # this check's official cell
+                cells.append(pending.pop(0)[2])
+            while hidden_next():                      # and the instructor-only checks after it
                 cells.append(pending.pop(0)[2])
     nb.cells = cells + [cell for _, _, cell in pending]
     return nb
@@ -153,7 +182,9 @@ def guarded(nb: nbformat.NotebookNode, imports: str, token: str) -> nbformat.Not
     cells = []
     for cell in nb.cells:
         if "grade_id" in cell.get("metadata", {}):
-            cells.append(nbformat.v4.new_code_cell(GUARD.format(imports=imports)))
+            guard = nbformat.v4.new_code_cell(GUARD.format(imports=imports))
+            guard.metadata[GUARD_KEY] = True
+            cells.append(guard)
             cell = copy.deepcopy(cell)
             cell.source = f"{cell.source}\nprint({token!r})"
         cells.append(cell)
@@ -230,7 +261,7 @@ def solution_for(path: Path, solutions_dir: Path) -> tuple[Path | None, str]:
     exact = Path(solutions_dir) / path.name
     if exact.exists():
         return exact, ""
-    base = re.sub(r"(?:\s*\(\d+\)|[-_ ]\d+|[-_ ]copy)+$", "", path.stem, flags=re.I)
+    base = exercise_name(path.name)
     renamed = Path(solutions_dir) / f"{base}.ipynb"
     if base != path.stem and renamed.exists():
         return renamed, f" (graded as {renamed.name})"
@@ -238,19 +269,21 @@ def solution_for(path: Path, solutions_dir: Path) -> tuple[Path | None, str]:
 
 
 def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int = 120,
-                   hide: list[Path] | None = None) -> list[Grade]:
+                   hide: list[Path] | None = None) -> GradedNotebook:
     """Grade one submitted notebook, in a temporary copy of its folder (see the module
-    docstring); one row per official check. ``hide``: folders its kernel must not see."""
+    docstring): one row per official check, and the notebook as it ran. ``hide``: folders its
+    kernel must not see."""
     solution_path, renamed = solution_for(path, solutions_dir)
     if solution_path is None:
-        return [Grade(student, path.name, "-", 0, 0, f"no exercise of this name in {solutions_dir}")]
+        return GradedNotebook([Grade(student, path.name, "-", 0, 0, f"no exercise of this name in {solutions_dir}")])
     solution = nbformat.read(solution_path, as_version=4)
-    checks = official_checks(solution)
+    checks, questions = official_checks(solution), tuple(written_questions(solution))
     try:
         submission = nbformat.read(path, as_version=4)
     except Exception as exc:
-        return [Grade(student, path.name, f"check {k + 1}", 0, float(c.metadata.get("points", 1)),
-                      f"the notebook cannot be read: {type(exc).__name__}{renamed}") for k, (_, c) in enumerate(checks)]
+        return GradedNotebook([Grade(student, path.name, f"check {k + 1}", 0, float(c.metadata.get("points", 1)),
+                                     f"the notebook cannot be read: {type(exc).__name__}{renamed}")
+                               for k, (_, c) in enumerate(checks)], questions=questions)
     token = f"lgp-check-passed-{secrets.token_hex(16)}"
     nb = guarded(with_official_checks(submission, solution), check_imports(solution), token)
     with tempfile.TemporaryDirectory(prefix="lgp-grade-") as tmp:
@@ -266,7 +299,7 @@ def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int =
             ok, message = _score(cell, problem, token)
             top = float(cell.metadata.get("points", 1))
             rows.append(Grade(student, path.name, cell.metadata["grade_id"], top if ok else 0.0, top, message + renamed))
-    return rows
+    return GradedNotebook(rows, graded, submission, questions, token)
 
 
 def library_digest() -> str:
@@ -284,11 +317,25 @@ def default_out(submissions_dir: Path) -> Path:
     return submissions_dir.with_name(f"{submissions_dir.name}-grades.csv")
 
 
-def _check_out(out_csv: Path, submissions_dir: Path) -> None:
-    out, subs = Path(out_csv).resolve(), Path(submissions_dir).resolve()
-    if out == subs or subs in out.parents:
-        raise ValueError(f"--out {out_csv} is inside the submissions folder {submissions_dir}, where a "
+def companions(out_csv: Path) -> dict[str, Path]:
+    """The files named after the grades CSV ``X-grades.csv`` (or ``X.csv``): the gradebook
+    ``X-gradebook.csv``, the feedback folder ``X-feedback/`` and the default rubric ``X-rubric.csv``."""
+    out_csv = Path(out_csv)
+    base = out_csv.name[:-len("-grades.csv")] if out_csv.name.endswith("-grades.csv") else out_csv.stem
+    return {"gradebook": out_csv.with_name(f"{base}-gradebook.csv"), "feedback": out_csv.with_name(f"{base}-feedback"),
+            "rubric": out_csv.with_name(f"{base}-rubric.csv")}
+
+
+def _outside(path: Path, submissions_dir: Path, what: str) -> None:
+    p, subs = Path(path).resolve(), Path(submissions_dir).resolve()
+    if p == subs or subs in p.parents:
+        raise ValueError(f"{what} {path} is inside the submissions folder {submissions_dir}, where a "
                          "notebook could reach it; choose a file outside it")
+
+
+def _check_out(out_csv: Path, submissions_dir: Path) -> None:
+    _outside(out_csv, submissions_dir, "--out")
+    out = Path(out_csv).resolve()
     if out.is_dir():
         raise ValueError(f"--out {out_csv} is a folder; give the CSV file to write")
     if out.exists():
@@ -301,12 +348,13 @@ def _check_out(out_csv: Path, submissions_dir: Path) -> None:
                              "left as it is: choose another file or move it away")
 
 
-def hidden_folders(submissions_dir: Path, solutions_dir: Path, out_csv: Path) -> list[Path]:
-    """The folders a submission's kernel sees empty: the submissions, the solutions, the grades'
-    folder and the instructor's ``$HOME``, each unless Python or the library lives in it (the
-    kernel needs them; in the sandbox they are read-only)."""
+def hidden_folders(submissions_dir: Path, solutions_dir: Path, *outputs: Path) -> list[Path]:
+    """The folders a submission's kernel sees empty: the submissions, the solutions, the folders of
+    the grader's outputs (``outputs``: the grades, the rubric, ...) and the instructor's ``$HOME``,
+    each unless Python or the library lives in it (the kernel needs them; in the sandbox they are
+    read-only)."""
     needed = [LIBRARY, Path(sys.prefix).resolve(), Path(sys.base_prefix).resolve(), Path(sys.executable).resolve()]
-    folders = [Path(submissions_dir), Path(solutions_dir), Path(out_csv).resolve().parent, Path.home()]
+    folders = [Path(submissions_dir), Path(solutions_dir), *(Path(o).resolve().parent for o in outputs), Path.home()]
     out = []
     for folder in (f.resolve() for f in folders):
         if folder not in out and not any(folder == p or folder in p.parents for p in needed):
@@ -314,14 +362,29 @@ def hidden_folders(submissions_dir: Path, solutions_dir: Path, out_csv: Path) ->
     return out
 
 
+def _written_rows(result: GradedNotebook, student: str, notebook: str, marks, rubric_path: Path) -> list[Grade]:
+    """A row per written question: the points entered in the rubric file, or 0 and "not marked yet"."""
+    rows = []
+    for q in result.questions:
+        points, comment = (marks or {}).get((student, notebook, q.name), (None, ""))
+        if points is None:
+            message = f"not marked yet: enter its points in {rubric_path}"
+        else:
+            message = "marked" + (f": {comment}" if comment else "")
+        rows.append(Grade(student, notebook, q.name, points or 0.0, q.points, message))
+    return rows
+
+
 class LibraryChanged(Exception):
     """A submission changed the library's files: grading stops (raised inside :func:`grade`)."""
 
 
 def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = None,
-          timeout: int = 120, report=print) -> list[Grade]:
+          timeout: int = 120, report=print, rubric: Path | None = None) -> list[Grade]:
     """Grade every ``*.ipynb`` under ``submissions_dir``; writes ``out_csv`` (default
-    :func:`default_out`) and returns the rows. ``report``: called with each line of progress."""
+    :func:`default_out`) and its :func:`companions`, and returns the rows. ``rubric``: the marks
+    of the written questions (default: the companion ``X-rubric.csv``; written as a template when
+    it does not exist). ``report``: called with each line of progress."""
     submissions_dir = Path(submissions_dir)
     if not submissions_dir.is_dir():
         raise ValueError(f"{submissions_dir} is not a folder of submissions")
@@ -329,41 +392,86 @@ def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = Non
         raise ValueError(f"{solutions_dir} is not a folder of solution notebooks (--solutions-dir)")
     out_csv = Path(out_csv) if out_csv else default_out(submissions_dir)
     _check_out(out_csv, submissions_dir)
+    outputs = companions(out_csv)
+    rubric_path = Path(rubric) if rubric else outputs["rubric"]
+    for what, path in (("the gradebook", outputs["gradebook"]), ("the feedback folder", outputs["feedback"]),
+                       ("--rubric", rubric_path)):
+        _outside(path, submissions_dir, what)
+    check_gradebook_path(outputs["gradebook"])
+    check_folder(outputs["feedback"])
     paths = [p for p in sorted(submissions_dir.rglob("*.ipynb")) if ".ipynb_checkpoints" not in p.parts]
-    hide = hidden_folders(submissions_dir, Path(solutions_dir), out_csv)
+    students = {p: (p.relative_to(submissions_dir).parts[0] if len(p.relative_to(submissions_dir).parts) > 1 else "-")
+                for p in paths}
+    marks = None
+    if rubric_path.exists():
+        marks = read_marks(rubric_path, _expected_marks(paths, students, Path(solutions_dir)))
+    hide = hidden_folders(submissions_dir, Path(solutions_dir), out_csv, rubric_path, outputs["feedback"])
     report(f"isolation: {isolation()}")
-    digest = library_digest()
-    rows, done = [], 0
+    feedback = FeedbackFolder(outputs["feedback"])
     try:
-        with sigterm_as_interrupt() as rearm:
-            for path in paths:
-                rearm()
-                relative = path.relative_to(submissions_dir)
-                student = relative.parts[0] if len(relative.parts) > 1 else "-"
-                rows += grade_notebook(path, student, solutions_dir, timeout, hide)
-                done += 1
-                if library_digest() != digest:
-                    rows.append(Grade(student, path.name, "-", 0, 0, "this submission changed the library's files"))
-                    raise LibraryChanged(f"{relative} changed the library's files in {LIBRARY}; restore them "
-                                         "(git checkout lgp_minimal) before grading again")
-    except (KeyboardInterrupt, LibraryChanged) as exc:
-        why = str(exc) or "interrupted"
-        rows.append(Grade("-", "-", "interrupted", 0, 0, f"grading stopped after {done} of {len(paths)} notebooks: {why}"))
-        report(f"grading stopped after {done} of {len(paths)} notebooks ({why}); the CSV holds those")
+        rows, to_mark = _grade_all(paths, students, submissions_dir, solutions_dir, timeout, hide, marks,
+                                   rubric_path, feedback, report)
+    except BaseException:
+        feedback.discard()
+        raise
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(HEADER)
     writer.writerows([[g.student, g.notebook, g.check, g.points, g.max_points, g.message] for g in rows])
     atomic_write(out_csv, text.getvalue().encode())
+    gradebook_csv(outputs["gradebook"], rows)
+    report(f"feedback notebooks: {feedback.publish()}")
+    if marks is None and to_mark and not rubric_path.exists():
+        template(rubric_path, to_mark)
+        report(f"rubric: {len(to_mark)} written answers to mark, listed in {rubric_path}; enter their points "
+               "and run grade again")
+    elif marks is not None:
+        report(f"rubric: {sum(p is not None for p, _ in marks.values())} of {len(to_mark)} written answers "
+               f"marked in {rubric_path}")
     return rows
 
 
-def summary_table(rows: list[Grade]) -> str:
-    """Points per student and notebook, as Markdown."""
-    totals: dict[tuple[str, str], list[float]] = {}
-    for g in rows:
-        got, top = totals.setdefault((g.student, g.notebook), [0.0, 0.0])
-        totals[g.student, g.notebook] = [got + g.points, top + g.max_points]
-    lines = ["| student | notebook | points | of |", "|---|---|---|---|"]
-    lines += [f"| {s} | {n} | {p:g} | {m:g} |" for (s, n), (p, m) in sorted(totals.items())]
-    return "\n".join(lines)
+def _grade_all(paths, students, submissions_dir, solutions_dir, timeout, hide, marks, rubric_path,
+               feedback, report) -> tuple[list[Grade], list]:
+    """Grade ``paths`` in turn into rows and feedback; Ctrl-C, SIGTERM or a changed library stops
+    the loop with a row saying after how many notebooks. Also returns the written answers to mark."""
+    digest = library_digest()
+    rows, done, to_mark = [], 0, []
+    try:
+        with sigterm_as_interrupt() as rearm:
+            for path in paths:
+                rearm()
+                student = students[path]
+                result = grade_notebook(path, student, solutions_dir, timeout, hide)
+                written = _written_rows(result, student, path.name, marks, rubric_path)
+                rows += result.rows + written
+                to_mark += [(student, path.name, q, answer(result.submission, q) if result.submission else "")
+                            for q in result.questions]
+                feedback.write(student, path.name, feedback_notebook(result.executed, student, path.name,
+                                                                     result.rows + written, result.token))
+                done += 1
+                if library_digest() != digest:
+                    rows.append(Grade(student, path.name, "-", 0, 0, "this submission changed the library's files"))
+                    raise LibraryChanged(f"{path.relative_to(submissions_dir)} changed the library's files in "
+                                         f"{LIBRARY}; restore them (git checkout lgp_minimal) before grading again")
+    except (KeyboardInterrupt, LibraryChanged) as exc:
+        why = str(exc) or "interrupted"
+        rows.append(Grade("-", "-", "interrupted", 0, 0, f"grading stopped after {done} of {len(paths)} notebooks: {why}"))
+        report(f"grading stopped after {done} of {len(paths)} notebooks ({why}); what was graded is written")
+    return rows, to_mark
+
+
+def _expected_marks(paths, students, solutions_dir: Path) -> dict[tuple[str, str, str], float]:
+    """The maximum of every written question a submission has, by (student, notebook, question)."""
+    expected, questions = {}, {}
+    for path in paths:
+        solution, _ = solution_for(path, solutions_dir)
+        if solution is None:
+            continue
+        if solution not in questions:
+            try:
+                questions[solution] = written_questions(nbformat.read(solution, as_version=4))
+            except Exception:                        # an unreadable solution: grade_notebook names it
+                questions[solution] = []
+        expected.update({(students[path], path.name, q.name): q.points for q in questions[solution]})
+    return expected
