@@ -141,6 +141,10 @@ def exercises_command(args, parser) -> int:
             return 1
         print(f"your copy: {copy} (open it with `make jupyter`; regenerating exercises/ never touches it)")
         return 0
+    if not Path(args.solutions_dir).is_dir():
+        parser.error(f"{args.solutions_dir} is not a folder of solution notebooks: regenerating or checking "
+                     "exercises/ needs the instructor's solutions/ (a student release has none; "
+                     "`python -m lgp_minimal exercises start CHAPTER` copies an exercise to work on)")
     if args.check:
         stale = {p: s for p, s in exercise_status(args.solutions_dir, args.exercises_dir).items()
                  if s != "up to date"}

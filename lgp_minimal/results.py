@@ -127,21 +127,35 @@ def _md(v) -> str:
     return (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/").replace("\n", " ")
 
 
+def build_status(status: str) -> str:
+    """A chapter's build status in one short line: "ok", or where it failed and with what error
+    (not the failing cell's source), e.g. "failed at cell 12 (KeyboardInterrupt)"."""
+    import re
+
+    if not status.startswith("FAILED"):
+        return _md(status)
+    cell = re.search(r"\bcell (\d+)", status)
+    error = re.search(r"\): ([A-Za-z_][\w.]*):", status) or re.search(r": ([A-Za-z_][\w.]*(?:Error|Interrupt|Exception)):", status)
+    where = f" at cell {cell.group(1)}" if cell else ""
+    return f"failed{where}" + (f" ({error.group(1)})" if error else "")
+
+
 def summary_tables(results: list[dict], chapter_times: dict | None = None,
-                   link: Callable[[str], str] = str) -> list[str]:
+                   link: Callable[[str], str] = str, row_link: Callable[[str], str] = str) -> list[str]:
     """Markdown lines: every chapter's build (time, budget, device, status, when) and the total,
     then every recorded row beside the thesis with its verdict (:func:`verdict`). ``link``
-    turns a chapter's name into what its cell shows (e.g. a link to its page)."""
+    turns a chapter's name into what its cell shows in the first table (e.g. a link to its page),
+    ``row_link`` in the second."""
     lines = []
     if chapter_times:
         lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
-        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {_md(t['status'])} | "
+        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {build_status(t['status'])} | "
                   f"{t['built']} |" for name, t in sorted(chapter_times.items())]
         budgets = sorted({t["budget"] for t in chapter_times.values()})
         total = sum(t["seconds"] for t in chapter_times.values())
         lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
     lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['chapter']} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
+    lines += [f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
               f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
     return lines
 
@@ -212,6 +226,10 @@ def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
     differs = build_differs(source)
     if differs:
         lines[1:1] = ["", f"*This page was built {differs}: rerun the script to make the record here.*"]
+    stale = stale_models(record)
+    if stale:
+        lines[1:1] = ["", f"*The record was made with stored models that have changed since ({', '.join(stale)}): "
+                          f"rerun `python experiments/{name}.py` for numbers of the models this book serves.*"]
     for row in record["rows"]:
         value = row["value"]
         shown = f"{value:.4g}" if isinstance(value, float) else ("" if value is None else str(value))
@@ -232,9 +250,22 @@ def build_differs(source: dict) -> str:
 
 def provenance(script: str, started: float) -> dict:
     """What an experiment record says about its run: the command, the library's code version, the
-    machine, and the seconds since ``started`` (a ``time.perf_counter()``)."""
+    machine, the seconds since ``started`` (a ``time.perf_counter()``) and the stored models it
+    was served (``trained_models.served_models``)."""
+    from .trained_models import served_models
+
     return {"command": f"python experiments/{Path(script).name}", "code": code_version(),
-            "machine": machine(), "seconds": round(time.perf_counter() - started, 1)}
+            "machine": machine(), "seconds": round(time.perf_counter() - started, 1), "models": served_models()}
+
+
+def stale_models(record: dict, store_folder: Path | None = None) -> list[str]:
+    """The stored models a record was made with that the store no longer holds as they were (the
+    file's sha256 changed, or the entry is gone), by name; [] for a record that names none."""
+    from . import store
+
+    manifest = store.read_manifest(store_folder)["models"]
+    return [used["name"] for key, used in record.get("provenance", {}).get("models", {}).items()
+            if manifest.get(key, {}).get("sha256") != used["sha256"]]
 
 
 def run_experiment(script: str, doc: str, measure) -> Path:

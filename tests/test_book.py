@@ -115,6 +115,52 @@ def test_site_check_names_a_squashed_figure(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["page.html", "shots", "wide.png"]   # no copy left
 
 
+def test_site_check_names_missing_files_wide_content_lifted_math_and_a_failed_chapter(tmp_path):
+    from lgp_minimal.teaching.site import _chromium, check_site
+    if _chromium() is None:
+        pytest.skip("no Chromium on this machine (.ci/run installs it)")
+    page = ('<html><head><meta name="viewport" content="width=device-width, initial-scale=1">'
+            '<style>@font-face { font-family: TeX; src: url(fonts/TeX-Main.otf); } '
+            'span.math { display: inline-flex; font-family: TeX; } main { width: 300px; }</style></head><body>'
+            '<div class="bd-sidebar-primary"></div><main><p>a formula <span class="math">x</span></p>'
+            '<pre style="overflow: auto">' + "x" * 400 + '</pre>'
+            '<div class="admonition error lgp-failed">this chapter did not finish building</div>'
+            '<p style="width: 600px">a line wider than a phone</p></main>'
+            '<div class="prev-next-area"></div></body></html>')
+    (tmp_path / "page.html").write_text(page)
+    problems = check_site(tmp_path, tmp_path / "shots")
+    assert problems == [
+        "page.html: requests fonts/TeX-Main.otf, which is not in the built folder (404)",
+        "page.html: MathJax did not typeset the page",
+        "page.html: 1 code blocks, printouts or tables are wider than the column (at 1400 px)",
+        "page.html: 1 inline formulas are laid out off the text line (span.math is inline-flex)",
+        "page.html: the page is 608 px wide on a 390 px phone screen (it scrolls sideways)",
+        "page.html: the chapter failed to build (its page says so)"], problems
+    assert (tmp_path / "shots" / "phone-page.png").exists() and (tmp_path / "shots" / "page.png").exists()
+
+
+def test_the_site_links_chapters_captions_figures_and_flags_a_failed_chapter():
+    from lgp_minimal.results import build_status
+    from lgp_minimal.teaching.site import _prepare, figure_caption, link_chapters
+    stems = ["05_6_gp_dynamics_on_states", "05_8_control"]
+    text = "as chapter 5.6 shows (`chapter 5.6`, $chapter 5.6$); chapter 5.8 is this one; Chapter 6; chapter 9.1"
+    assert link_chapters(text, stems, "05_8_control") == (
+        "as chapter [5.6](05_6_gp_dynamics_on_states.ipynb) shows (`chapter 5.6`, $chapter 5.6$); chapter 5.8 "
+        "is this one; Chapter 6; chapter 9.1")
+    assert link_chapters("## chapter 5.6", stems) == "## chapter 5.6"
+    assert figure_caption('fig.suptitle(f"Errors over {H} steps")  # Fig. 5.9') == \
+        "Errors over ... steps (cf. the thesis's Fig. 5.9)"
+    assert figure_caption("plt.plot(x)") is None
+    status = "FAILED: cell 12 ('run_episodes(agents, 8)'): KeyboardInterrupt: "
+    assert build_status(status) == "failed at cell 12 (KeyboardInterrupt)" and build_status("ok") == "ok"
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A chapter"), nbformat.v4.new_code_cell("x")])
+    nb.cells[1].outputs = [nbformat.v4.new_output("error", ename="KeyboardInterrupt", evalue="",
+                                                  traceback=["File /home/me/build/x.py, line 3", "KeyboardInterrupt"])]
+    page = _prepare(nb, "A chapter", status, "05_9_transfer")
+    assert "did not finish building" in page.cells[1].source and "--only 05_9_transfer" in page.cells[1].source
+    assert page.cells[2].outputs[0].traceback == ["KeyboardInterrupt: "]          # no build paths on the page
+
+
 def test_verdicts_beside_the_thesis():
     from lgp_minimal.results import verdict
     assert verdict({"value": 22.9, "thesis": 22.43}, "cpu") == "reproduced (within 10%)"
@@ -183,9 +229,15 @@ def test_unknown_chapter_and_budget_are_clear_errors(capsys):
     assert code != 0 and "invalid choice" in err
 
 
+@pytest.mark.needs_solutions
 def test_exercises_check_command(capsys):
     code, out, _ = cli_in_process(capsys, "exercises", "--check")
     assert code == 0, out
+
+
+def test_exercises_without_the_solutions_folder_say_what_a_release_lacks(capsys, tmp_path):
+    code, _, err = cli_in_process(capsys, "exercises", "--check", "--solutions-dir", str(tmp_path / "solutions"))
+    assert code == 2 and "a student release has none" in err and "Traceback" not in err
 
 
 CHAPTERS = sorted((ROOT / "book").glob("*.ipynb"))

@@ -273,7 +273,7 @@ def test_the_monte_carlo_check_judges_by_the_closed_form_not_by_the_answers_own_
 
     check_monte_carlo_mean(estimate())
     # both slips at once scored 2 of 2 when the tolerance came from the answer's own error
-    with pytest.raises(AssertionError, match="covariance S S\\^T"):
+    with pytest.raises(AssertionError, match="covariance Sigma Sigma\\^T"):
         check_monte_carlo_mean(estimate(square_root=False, standard_error=False))
     with pytest.raises(AssertionError, match="samples' standard deviation, the standard error divides"):
         check_monte_carlo_mean(estimate(standard_error=False))

@@ -52,6 +52,44 @@ def test_experiment_markdown_says_how_to_produce_a_missing_record(tmp_path):
     assert build_differs(provenance("x.py", 0.0)) == ""
 
 
+def test_a_record_made_with_other_stored_models_than_the_stores_is_flagged(tmp_path):
+    from lgp_minimal import store
+    from lgp_minimal.results import stale_models
+    key, entry = next(iter(store.read_manifest()["models"].items()))
+    same = {"provenance": {"models": {key: {"name": entry["name"], "sha256": entry["sha256"]}}}}
+    assert stale_models(same) == [] and stale_models({"provenance": {}}) == []
+    changed = {"provenance": {"models": {key: {"name": entry["name"], "sha256": "0" * 64},
+                                         "0" * 16: {"name": "a model the store dropped", "sha256": "1" * 64}}}}
+    assert sorted(stale_models(changed)) == sorted([entry["name"], "a model the store dropped"])
+    save_result("thing", [{"quantity": "q", "value": 1.5, "note": "n"}], budget="cpu", seed=0, wall_time_s=1.0,
+                results_dir=tmp_path, provenance=changed["provenance"])
+    text = experiment_markdown("thing", tmp_path)
+    assert "made with stored models that have changed since" in text and "python experiments/thing.py" in text
+
+
+def test_every_shipped_record_was_made_with_the_stored_models_the_book_serves():
+    from lgp_minimal.results import stale_models
+    stale = {s.stem: stale_models(load_record(s.stem, EXPERIMENTS_DIR)) for s in EXPERIMENTS}
+    assert not {k: v for k, v in stale.items() if v}, f"rerun these experiments: {stale}"
+
+
+def test_an_experiment_record_names_the_stored_models_it_was_served(monkeypatch):
+    from lgp_minimal import trained_models
+    from lgp_minimal.results import provenance
+    monkeypatch.setattr(trained_models, "SERVED", {})
+    recipe = next(r for r in trained_models_recipes() if r.kind == "physical_gp")
+    got = trained_models.get_model(recipe, progress=False)
+    assert got.source == "store"
+    assert provenance("x.py", 0.0)["models"] == {recipe.key: {"name": recipe.name,
+                                                              "sha256": trained_models.store.find(recipe.key)["sha256"]}}
+
+
+def trained_models_recipes():
+    from lgp_minimal.budget import get_budget
+    from lgp_minimal.recipes import book_recipes
+    return book_recipes(get_budget("cpu"))
+
+
 @pytest.mark.parametrize("script", EXPERIMENTS, ids=lambda p: p.stem)
 def test_an_experiment_runs_at_ci_and_writes_its_record(script, tmp_path, monkeypatch):
     # the script's command line, run in this process (no second start of Python and torch)

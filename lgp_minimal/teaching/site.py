@@ -28,7 +28,7 @@ from pathlib import Path
 
 import nbformat
 
-from ..results import load_results, summary_tables
+from ..results import build_status, load_results, summary_tables
 from .chapters import chapter_title
 
 PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
@@ -37,15 +37,43 @@ PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
 # MathJax goes to the site's root through html_extra_path (Jupyter Book would link every script put
 # in _static into every page); Sphinx reads a relative mathjax_path from _static
 MATHJAX = "../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
-# myst-nb gives every figure its pixel width and height inline; the theme's max-width: 100% narrows
-# a wide figure to the column but kept the inline height, squashing it: keep the aspect instead
-FIGURE_CSS = "img { height: auto !important; max-width: 100%; }\n"
-# what check_site adds to a copy of each page: every figure's file size and drawn size, after loading
-MEASURE_FIGURES = ("<script>window.addEventListener('load', function () {"
-                   "document.querySelectorAll('main img').forEach(function (im) {"
-                   "im.setAttribute('data-lgp-size', [im.naturalWidth, im.naturalHeight, im.clientWidth,"
-                   " im.clientHeight].join(' '));});});</script>")
+SITE_CSS = """\
+/* myst-nb gives every figure its pixel width and height inline; the theme's max-width: 100% narrowed
+   a wide figure to the column but kept the inline height, squashing it: keep the aspect instead */
+img { height: auto !important; max-width: 100%; }
+/* the theme styles span.math for MathJax 3 (inline-flex, overflow hidden); under MathJax 2 that
+   lifted inline formulas off the text line */
+span.math { display: inline !important; overflow: visible !important; }
+/* MathJax 2 keeps a hidden MathML copy of each formula for screen readers, styled with TeX web fonts
+   that this copy of MathJax does not ship: in the page's fonts no browser asks for them (404s) */
+math [mathvariant], math [class^="MJX-tex"] { font-family: inherit !important; }
+/* code and printouts wrap inside the column instead of running past it (or past a phone's screen) */
+div.cell_input pre, div.cell_output pre, div.output pre { white-space: pre-wrap; overflow-wrap: anywhere; }
+main code.literal, main code.literal span.pre, main p code, main li code, main td code {
+  white-space: normal !important; overflow-wrap: anywhere; }
+/* a display formula wider than a phone scrolls inside itself (MathJax breaks the long ones) */
+main div.math { overflow-x: auto; overflow-y: hidden; max-width: 100%; }
+/* captions carry the thesis's figure numbers; the site's own running count would clash with them */
+figcaption span.caption-number { display: none; }
+/* tables: long cells wrapped (between words) */
+main table td, main table th { white-space: normal; overflow-wrap: break-word; }
+main table { font-size: 0.9em; display: block; max-width: 100%; overflow-x: auto; }   /* scrolls itself, not the page */
+"""
+# what check_site runs in each loaded page: every figure's file size and drawn size, every code
+# block, printout and table wider than the column, the page's own width and how inline math is laid
+# out, written into the DOM, which it returns
+MEASURE = """(function () {
+var b = document.body;
+document.querySelectorAll('main img').forEach(function (im) {
+  im.setAttribute('data-lgp-size', [im.naturalWidth, im.naturalHeight, im.clientWidth, im.clientHeight].join(' '));});
+var wide = 0; document.querySelectorAll('main pre, main table').forEach(function (el) {
+  if (el.scrollWidth > el.clientWidth + 2) { wide += 1; } });
+var lifted = Array.prototype.filter.call(document.querySelectorAll('main span.math'), function (el) {
+  return getComputedStyle(el).display == 'inline-flex'; }).length;
+b.setAttribute('data-lgp-page', [wide, document.documentElement.scrollWidth, document.documentElement.clientWidth, lifted].join(' '));
+return document.documentElement.outerHTML; })()"""
 SQUASH_TOLERANCE = 0.03      # a figure drawn at an aspect this far (relative) from its file's is squashed
+DESKTOP, PHONE = (1400, 1000), (390, 844)     # the viewports check_site reads each page in
 
 
 def mathjax_dir() -> Path:
@@ -70,22 +98,102 @@ def banner(budget_name: str, device: str) -> str:
     return text
 
 
-def _figure_alt(source: str, title: str, number: int) -> str:
-    """Alt text of a cell's figure: its title as the cell writes it (``suptitle`` or ``set_title``,
-    with the run's values left out), else which figure of which chapter it is."""
+def _figure_title(source: str) -> str | None:
+    """A cell's figure title as the cell writes it (``suptitle`` or ``set_title``, with the run's
+    values left out), or None."""
     import re
 
     found = (re.search(r'suptitle\(f?"([^"]{8,})"', source)
-             or re.search(r'set_title\(f?"([^"]{8,})"', source))
+             or re.search(r'set_title\(f?"([^"]{8,})"', source)
+             or re.search(r'\btitle=f?"([^"]{8,})"', source))
+    if not found:
+        return None
+    text = re.sub(r"\{[^}]*\}", "...", found.group(1))
+    if re.search(r"=\s*\.\.\.", text):          # a read-out of the run's values, not a title
+        return None
+    text = re.sub(r"^(?:\.\.\.[\s:,]*)+|(?:[\s:,]*\.\.\.)+$", "", text).strip()
+    return text if len(re.sub(r"[^A-Za-z]", "", text)) >= 6 else None
+
+
+def _figure_alt(source: str, title: str, number: int) -> str:
+    """Alt text of a cell's figure: its title, else which figure of which chapter it is."""
+    found = _figure_title(source)
+    return f"Figure: {found}" if found else f"Figure {number} of the chapter {title}"
+
+
+def figure_caption(source: str) -> str | None:
+    """The caption under a cell's figure: its title, with the thesis figure it reproduces when the
+    cell names one ("Fig. 5.9", "Figs. 5.16-5.19") and the title does not; None without either."""
+    import re
+
+    found = _figure_title(source)
+    thesis = re.search(r"\bFigs?\. ?\d\.\d+(?:\s*[-,]\s*\d\.\d+)*", source)
+    if found and thesis and thesis.group(0).split()[-1] not in found:
+        return f"{found} (cf. the thesis's {thesis.group(0)})"
     if found:
-        text = re.sub(r"\{[^}]*\}", "...", found.group(1))
-        return f"Figure: {text}"
-    return f"Figure {number} of the chapter {title}"
+        return found
+    return f"Cf. the thesis's {thesis.group(0)}." if thesis else None
 
 
-def _prepare(nb: nbformat.NotebookNode, title: str) -> nbformat.NotebookNode:
+# "chapter 5.6" in the prose of a chapter: a link to that chapter's page (the book's chapters are
+# lower case; "Chapter 6" with a capital is the thesis's)
+CHAPTER_MENTION = r"\b(chapters?)(\s+)(\d)\.(\d)\b"
+# what a mention inside is left alone: code, math, links, HTML tags
+_UNTOUCHED = r"(`[^`]*`|\$\$.*?\$\$|\$[^$\n]*\$|\[[^\]]*\]\([^)]*\)|<[^>]+>)"
+
+
+def link_chapters(text: str, stems: list[str], own: str = "") -> str:
+    """``text`` (Markdown) with every "chapter N.M" that names a chapter of ``stems`` (other than
+    ``own``) turned into a link to its page; headings, code, math and links are left as they are."""
+    import re
+
+    def target(major: str, minor: str) -> str | None:
+        return next((s for s in stems if s.startswith(f"0{major}_{minor}_") and s != own), None)
+
+    def linked(segment: str) -> str:
+        def one(m):
+            stem = target(m.group(3), m.group(4))
+            return f"{m.group(1)}{m.group(2)}[{m.group(3)}.{m.group(4)}]({stem}.ipynb)" if stem else m.group(0)
+        return re.sub(CHAPTER_MENTION, one, segment)
+
+    lines = []
+    for line in text.split("\n"):
+        if line.lstrip().startswith("#"):
+            lines.append(line)
+            continue
+        parts = re.split(_UNTOUCHED, line)
+        lines.append("".join(p if k % 2 else linked(p) for k, p in enumerate(parts)))
+    return "\n".join(lines)
+
+
+def failure_banner(status: str, name: str) -> str:
+    """The box a failed chapter's page opens with: where it failed and how to rerun it."""
+    return ("```{admonition} This chapter did not finish building\n:class: error lgp-failed\n"
+            f"Its build {build_status(status)}: the figures and numbers after that cell are missing, and the "
+            "text after it describes results this page does not show. Rebuild it with "
+            f"`python -m lgp_minimal book --only {name}`; the results page lists every chapter's build.\n```")
+
+
+def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, name: str = "",
+             stems: list[str] = ()) -> nbformat.NotebookNode:
     """Fold the input of the cells that are plumbing (the first code cell: imports, seeds, budget;
-    the cells that record results for the summary), and give every figure an alt text."""
+    the cells that record results for the summary), give every figure an alt text and a caption
+    (:func:`figure_caption`), and link the mentions of the other chapters of ``stems``. A chapter
+    whose build failed (``failure``: its status) opens with :func:`failure_banner`, and its error
+    outputs keep one line (the error, without the build machine's traceback)."""
+    if failure:
+        banner_cell = nbformat.v4.new_markdown_cell(failure_banner(failure, name))
+        if nb.nbformat_minor < 5:
+            banner_cell.pop("id", None)
+        first = next((i for i, c in enumerate(nb.cells) if c.cell_type == "markdown"), -1)
+        nb.cells.insert(first + 1, banner_cell)
+        for cell in nb.cells:
+            for out in cell.get("outputs", []):
+                if out.get("output_type") == "error":
+                    out["traceback"] = [f"{out.get('ename', 'Error')}: {str(out.get('evalue', '')).strip()[:300]}"]
+    for cell in nb.cells:
+        if cell.cell_type == "markdown" and "```" not in cell.source:
+            cell.source = link_chapters(cell.source, list(stems), name)
     code = [c for c in nb.cells if c.cell_type == "code"]
     figures = 0
     for i, cell in enumerate(code):
@@ -97,12 +205,25 @@ def _prepare(nb: nbformat.NotebookNode, title: str) -> nbformat.NotebookNode:
             figures += 1
             cell.metadata.setdefault("mystnb", {}).setdefault("image", {})["alt"] = \
                 _figure_alt(cell.source, title, figures)
+            caption = figure_caption(cell.source)
+            if caption:
+                cell.metadata["mystnb"].setdefault("figure", {})["caption"] = caption
     return nb
+
+
+def short_name(name: str) -> str:
+    """A chapter's number as the prose writes it: ``05_6_gp_dynamics_on_states`` is "5.6",
+    ``06_conclusion_and_beyond`` "6"; a name without a number stays as it is."""
+    import re
+
+    found = re.match(r"0?(\d+)(?:_(\d)(?=_))?", name)
+    return ".".join(g for g in found.groups() if g) if found else name
 
 
 def results_markdown(results: list[dict], chapter_times: dict) -> str:
     """The Results page: the chapters' build status, then every recorded row with its verdict."""
-    tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)")
+    tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)",
+                            row_link=lambda name: f"[{short_name(name)}]({name}.ipynb)")
     split = tables.index("") + 1 if chapter_times else 0
     lines = ["# Results beside the thesis", "",
              "Every number the chapters recorded in this build, beside the thesis's value where the "
@@ -124,15 +245,17 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
     if src.exists():
         shutil.rmtree(src)
     (src / "_static").mkdir(parents=True)
-    (src / "_static" / "lgp.css").write_text(FIGURE_CSS)
+    (src / "_static" / "lgp.css").write_text(SITE_CSS)
     shutil.copytree(mathjax_dir(), src / "_extra" / "mathjax")
+    times_file = build_dir / "chapter_times.json"
+    times = json.loads(times_file.read_text()) if times_file.exists() else {}
     titles = {}
     for path in notebooks:
         nb = nbformat.read(path, as_version=4)
         titles[path.stem] = chapter_title(nb, path.stem)
-        nbformat.write(_prepare(nb, titles[path.stem]), src / path.name)
-    times_file = build_dir / "chapter_times.json"
-    times = json.loads(times_file.read_text()) if times_file.exists() else {}
+        status = times.get(path.stem, {}).get("status", "ok")
+        nbformat.write(_prepare(nb, titles[path.stem], None if status == "ok" else status, path.stem,
+                                [p.stem for p in notebooks]), src / path.name)
     (src / "results.md").write_text(results_markdown(load_results(build_dir / "results"), times))
     chapter_list = "\n".join(f"- [{titles[p.stem]}]({p.name})" for p in notebooks)
     (src / "index.md").write_text(
@@ -165,8 +288,14 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
                                             "processEscapes": True,
                                             # myst-nb marks notebook text tex2jax_ignore and its math "math"
                                             "processClass": "tex2jax_process|mathjax_process|math|output_area"},
+                                # long formulas break at the column's width (a phone's too)
                                 "HTML-CSS": {"availableFonts": ["STIX-Web"], "preferredFont": "STIX-Web",
-                                             "webFont": "STIX-Web", "imageFont": None}},
+                                             "webFont": "STIX-Web", "imageFont": None,
+                                             "linebreaks": {"automatic": True}},
+                                # the combined config picks native MathML where a browser has it
+                                # (Chromium, Firefox), whose styles ask for TeX fonts this copy lacks
+                                # (404): the same HTML-CSS output with the STIX fonts everywhere
+                                "MMLorHTML": {"prefer": "HTML"}},
             # Markdown outputs (the chapters' result tables, display(Markdown(...))) through the MyST
             # parser, which knows tables; myst-nb's default, CommonMark, prints them as pipe text
             "nb_render_markdown_format": "myst",
@@ -213,71 +342,104 @@ def _resources(dom: str) -> list[str]:
 def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int = 120) -> list[str]:
     """Open every page of the built site in headless Chromium with name resolution switched off (so
     nothing can come from the internet) and return what a reader would find wrong: a script,
-    stylesheet or image that is not in the built folder, mathematics left as raw TeX, a Markdown
-    table left as raw pipe text, a traceback in an output, a link to a page that is not in the
-    site, a figure drawn at another aspect ratio than its image's (squashed; measured in a copy of
-    the page at Chromium's default window, 800 px wide), a page without the table of contents or
-    previous / next links. Writes a screenshot of each page to
+    stylesheet or image that is not in the built folder, a file the page requested that is not
+    there (a 404: fonts and images its scripts asked for included), mathematics left as raw TeX, a
+    Markdown table left as raw pipe text, a traceback in an output, a link to a page that is not in
+    the site, a figure drawn at another aspect ratio than its image's (squashed), a code block,
+    printout or table wider than the column, inline math styled off the text line (measured in a
+    1400 px wide window), a page wider than a 390 px phone screen (it scrolls sideways there), a
+    chapter that failed to build, a page without the table of contents or previous / next links.
+    Writes a screenshot of each page at 1400 px, and one at 390 px (``phone-<page>.png``), to
     ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
     import re
     from urllib.parse import unquote, urlparse
 
-    browser = _chromium()
-    if browser is None:
+    from .browser import Browser, BrowserError
+
+    executable = _chromium()
+    if executable is None:
         raise RuntimeError("no Chromium found; install it (Debian: apt-get install chromium) to check the site")
     html_dir = Path(html_dir)
     shots = Path(screenshot_dir) if screenshot_dir else html_dir.parent / "screenshots"
     shots.mkdir(parents=True, exist_ok=True)
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP * ~NOTFOUND",
-             "--virtual-time-budget=20000"]
     problems = []
     pages = [p for p in sorted(html_dir.glob("*.html")) if p.name not in ("genindex.html", "search.html")]
-    for page in pages:
-        url = page.resolve().as_uri()
-        dom = _measured_dom(browser, flags, page, timeout)
-        subprocess.run([browser, *flags, "--window-size=1400,2000", f"--screenshot={shots / (page.stem + '.png')}", url],
-                       capture_output=True, timeout=timeout)
-        if not dom:
-            problems.append(f"{page.name}: the page did not load")
-            continue
-        for ref in _resources(dom):
-            parsed = urlparse(ref)
-            if parsed.scheme in ("http", "https") or ref.startswith("//"):
-                problems.append(f"{page.name}: loads {ref} from the internet")
-            elif not parsed.scheme and not (page.parent / unquote(parsed.path)).exists():
-                problems.append(f"{page.name}: {ref} is missing from the built folder")
-        for href in re.findall(r'<a\b[^>]*\bhref="([^"#?]+\.html)(?:[#?][^"]*)?"', dom):
-            target = urlparse(href)
-            if not target.scheme and not href.startswith("//") and not (page.parent / unquote(target.path)).exists():
-                problems.append(f"{page.name}: links to {href}, which is not in the built site")
-        main = re.search(r'<main\b.*?</main>', dom, re.S)
-        text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)\b.*?</\1>", " ", main.group(0) if main else dom, flags=re.S))
-        if "$$" in text or re.search(r"\\\(|\\\[", text):
-            problems.append(f"{page.name}: mathematics left as raw TeX")
-        if 'class="math' in dom and "MathJax_Preview" not in dom and "MathJax" not in text and 'class="MathJax' not in dom:
-            problems.append(f"{page.name}: MathJax did not typeset the page")
-        prose = re.sub(r"<pre\b.*?</pre>", " ", main.group(0) if main else dom, flags=re.S)   # not code or its printout
-        if re.search(r"\|\s*:?-{3,}:?\s*\|", re.sub(r"<[^>]+>", " ", prose)):
-            problems.append(f"{page.name}: a Markdown table shown as raw pipe text")
-        if "Traceback (most recent call last)" in text or re.search(r'class="[^"]*\btraceback\b', dom):
-            problems.append(f"{page.name}: an output holds a traceback")
-        problems += _squashed_figures(page, dom)
-        if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
-            problems.append(f"{page.name}: no table of contents or previous / next links")
+    with Browser(executable, timeout=timeout) as chrome:
+        for page in pages:
+            url = page.resolve().as_uri()
+            try:
+                dom, failed = _read(chrome, url, DESKTOP, shots / f"{page.stem}.png")
+                phone, _ = _read(chrome, url, PHONE, shots / f"phone-{page.stem}.png")
+            except BrowserError as err:
+                problems.append(f"{page.name}: the page did not load ({err})")
+                continue
+            for ref in sorted(set(failed)):
+                parsed = urlparse(ref)
+                if parsed.scheme == "file":
+                    path = Path(unquote(parsed.path))
+                    shown = path.relative_to(page.parent.resolve()).as_posix() if page.parent.resolve() in path.parents else str(path)
+                    problems.append(f"{page.name}: requests {shown}, which is not in the built folder (404)")
+            for ref in _resources(dom):
+                parsed = urlparse(ref)
+                if parsed.scheme in ("http", "https") or ref.startswith("//"):
+                    problems.append(f"{page.name}: loads {ref} from the internet")
+                elif not parsed.scheme and not (page.parent / unquote(parsed.path)).exists():
+                    problems.append(f"{page.name}: {ref} is missing from the built folder")
+            for href in re.findall(r'<a\b[^>]*\bhref="([^"#?]+\.html)(?:[#?][^"]*)?"', dom):
+                target = urlparse(href)
+                if not target.scheme and not href.startswith("//") and not (page.parent / unquote(target.path)).exists():
+                    problems.append(f"{page.name}: links to {href}, which is not in the built site")
+            main = re.search(r'<main\b.*?</main>', dom, re.S)
+            text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)\b.*?</\1>", " ", main.group(0) if main else dom, flags=re.S))
+            if "$$" in text or re.search(r"\\\(|\\\[", text):
+                problems.append(f"{page.name}: mathematics left as raw TeX")
+            if 'class="math' in dom and "MathJax_Preview" not in dom and "MathJax" not in text and 'class="MathJax' not in dom:
+                problems.append(f"{page.name}: MathJax did not typeset the page")
+            prose = re.sub(r"<pre\b.*?</pre>", " ", main.group(0) if main else dom, flags=re.S)   # not code or its printout
+            if re.search(r"\|\s*:?-{3,}:?\s*\|", re.sub(r"<[^>]+>", " ", prose)):
+                problems.append(f"{page.name}: a Markdown table shown as raw pipe text")
+            if "Traceback (most recent call last)" in text or re.search(r'class="[^"]*\btraceback\b', dom):
+                problems.append(f"{page.name}: an output holds a traceback")
+            problems += _squashed_figures(page, dom)
+            problems += _layout_problems(page, dom, phone)
+            if re.search(r'class="[^"]*\blgp-failed\b', dom):
+                problems.append(f"{page.name}: the chapter failed to build (its page says so)")
+            if "bd-sidebar-primary" not in dom or 'class="prev-next-area"' not in dom and page.name != "index.html":
+                problems.append(f"{page.name}: no table of contents or previous / next links")
     return problems
 
 
-def _measured_dom(browser: str, flags: list[str], page: Path, timeout: int) -> str:
-    """The DOM of ``page`` after loading, read from a copy beside it with :data:`MEASURE_FIGURES`
-    added (every figure then carries its file size and drawn size); the copy is removed."""
-    copy = page.with_name(f".measure-{page.name}")
-    html = page.read_text(errors="replace")
-    copy.write_text(html.replace("</body>", MEASURE_FIGURES + "</body>") if "</body>" in html else html + MEASURE_FIGURES)
+def _read(chrome, url: str, window: tuple[int, int], screenshot: Path) -> tuple[str, list[str]]:
+    """The measured DOM (:data:`MEASURE`) of ``url`` in a ``window`` (width, height) viewport and
+    the URLs it failed to load; a screenshot of the whole page goes to ``screenshot``."""
+    page = chrome.load(url, *window)
     try:
-        return subprocess.run([browser, *flags, "--dump-dom", copy.resolve().as_uri()], capture_output=True,
-                              text=True, timeout=timeout).stdout
+        dom = page.evaluate(MEASURE) or ""
+        page.screenshot(screenshot)
+        return dom, page.failed
     finally:
-        copy.unlink(missing_ok=True)
+        page.close()
+
+
+def _layout_problems(page: Path, dom: str, phone_dom: str) -> list[str]:
+    """Printouts and tables wider than the column and inline math off the line (``dom``, desktop),
+    and a page wider than the phone's screen (``phone_dom``)."""
+    import re
+
+    out = []
+    desktop = re.search(r'data-lgp-page="(\d+) (\d+) (\d+) (\d+)"', dom)
+    if desktop:
+        wide, _, _, lifted = (int(v) for v in desktop.groups())
+        if wide:
+            out.append(f"{page.name}: {wide} code blocks, printouts or tables are wider than the column (at {DESKTOP[0]} px)")
+        if lifted:
+            out.append(f"{page.name}: {lifted} inline formulas are laid out off the text line (span.math is inline-flex)")
+    phone = re.search(r'data-lgp-page="(\d+) (\d+) (\d+) (\d+)"', phone_dom)
+    if phone:
+        _, width, window, _ = (int(v) for v in phone.groups())
+        if width > window + 2:
+            out.append(f"{page.name}: the page is {width} px wide on a {window} px phone screen (it scrolls sideways)")
+    return out
 
 
 def _squashed_figures(page: Path, dom: str) -> list[str]:

@@ -16,8 +16,9 @@ from .compare import DT, CheckFailed, call_student, compare
 
 
 def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -> None:
-    """Check ``student_mm_mean(X (N, D), beta (N,), lengthscale (D,), outputscale (), m (D,),
-    S (D, D)) -> ()``: the moment-matching predictive mean of one GP, Section 4.6.2."""
+    """Check ``student_mm_mean(X (N, D), alpha (N,), lengthscale (D,), outputscale (), mu (D,),
+    Sigma (D, D)) -> ()``: the moment-matching predictive mean of one GP, Section 4.6.2 (the
+    input's mean and covariance are mu and Sigma, the GP's weights alpha, as in chapter 4.6)."""
     from ...moment_matching import moment_matching
 
     g = torch.Generator().manual_seed(seed)
@@ -48,14 +49,14 @@ def check_mm_mean(student_mm_mean: Callable, n_cases: int = 10, seed: int = 7) -
         compare("the moment-matching mean", got, expected, f"N={N} points in D={D} dimensions",
                 rtol=1e-8, atol=1e-10,
                 diagnoses={"Lambda = diag(l) instead of diag(l^2)": wrong_lambda,
-                           "the factor |S Lambda^-1 + I|^(-1/2) is missing": no_det,
+                           "the factor |Sigma Lambda^-1 + I|^(-1/2) is missing": no_det,
                            "the determinant has the exponent -1; it is -1/2": det_minus_one})
     print(f"check_mm_mean: correct on {n_cases} random Gaussian inputs")
 
 
 def exercise_gp(seed: int = 0) -> tuple[GP, torch.Tensor, torch.Tensor]:
     """The GP and Gaussian input of Exercise 2: noisy samples of sin(x1) cos(x2) on [-2, 2]^2 and
-    x ~ N(m, S)."""
+    x ~ N(mu, Sigma)."""
     gen = torch.Generator().manual_seed(seed)
     X = torch.rand(60, 2, generator=gen, dtype=DT) * 4 - 2
     y = torch.sin(X[:, 0]) * torch.cos(X[:, 1]) + 0.05 * torch.randn(60, generator=gen, dtype=DT)
@@ -64,11 +65,11 @@ def exercise_gp(seed: int = 0) -> tuple[GP, torch.Tensor, torch.Tensor]:
 
 
 def check_monte_carlo_mean(student_monte_carlo_mean: Callable, n: int = 200_000, seed: int = 0) -> None:
-    """Check ``student_monte_carlo_mean(gp, m (D,), S (D, D), n, generator) -> (estimate,
-    standard error)``: the Monte-Carlo estimate of E[f(x)], x ~ N(m, S), of the GP's posterior
+    """Check ``student_monte_carlo_mean(gp, mu (D,), Sigma (D, D), n, generator) -> (estimate,
+    standard error)``: the Monte-Carlo estimate of E[f(x)], x ~ N(mu, Sigma), of the GP's posterior
     mean. The estimate must lie within 4 standard errors of the closed form (the library's
     ``moment_matching``), where the standard error is the one a correct estimate of ``n`` samples
-    has (the spread of the posterior mean under N(m, S), measured here, over sqrt(n)); the answer's
+    has (the spread of the posterior mean under N(mu, Sigma), measured here, over sqrt(n)); the answer's
     own standard error must be that one within 20 %."""
     from ...moment_matching import moment_matching
 
@@ -94,8 +95,8 @@ def check_monte_carlo_mean(student_monte_carlo_mean: Callable, n: int = 200_000,
     if abs(estimate - closed) > 4 * se_ref:
         hint = ""
         if abs(estimate - covariance_S2) < 4 * se_ref:
-            hint = ("; it matches samples of covariance S S^T (m + z @ S): the noise needs a square root of S, "
-                    "e.g. its Cholesky factor L, m + L z")
+            hint = ("; it matches samples of covariance Sigma Sigma^T (mu + z @ Sigma): the noise needs a square "
+                    "root of Sigma, e.g. its Cholesky factor L, mu + L z")
         raise CheckFailed(f"the estimate {estimate:.5f} is {abs(estimate - closed) / se_ref:.0f} standard errors "
                           f"from the closed form {closed:.5f} (a correct estimate of n = {n} samples is within 4){hint}")
     if abs(se - se_ref) > 0.2 * se_ref:
