@@ -12,15 +12,15 @@ K_uu = K(Z, Z) (plus a jitter), K_uf = K(Z, X), residuals r = y - mu(X) and sigm
       tr(K_ff - Q_ff) / (2 sigma^2) = N sigma_f^2 / (2 sigma^2) - ||A||_F^2 / 2.
   Cost O(N M^2), no variational parameters: the optimal q(u) is known in closed form.
 - the uncollapsed bound of Hensman et al. (2013), SVGP, for minibatches (``elbo``): with the whitened
-  u = L v and q(v) = N(m, S S^T), for a batch of b of the N points,
+  u = L v and q(v) = N(m, R R^T), for a batch of b of the N points,
       ELBO = N/b sum_i E_q[log N(r_i | f_i, sigma^2)] - KL(q(v) || N(0, I)),
       E_q[log N(r_i | f_i, sigma^2)] = -1/2 log 2 pi sigma^2 - ((r_i - a_i^T m)^2 + v_i) / (2 sigma^2),
-      a_i = L^-1 k_u(x_i), v_i = sigma_f^2 - ||a_i||^2 + ||S^T a_i||^2,
-      KL = 1/2 (||S||_F^2 + ||m||^2 - M - log |S S^T|).
-  At q = the collapsed optimum (m = L_B^-T c, S S^T = B^-1) it equals F for b = N.
+      a_i = L^-1 k_u(x_i), v_i = sigma_f^2 - ||a_i||^2 + ||R^T a_i||^2,
+      KL = 1/2 (||R||_F^2 + ||m||^2 - M - log |R R^T|).
+  At q = the collapsed optimum (m = L_B^-T c, R R^T = B^-1) it equals F for b = N.
 
 Both posteriors are a :class:`SparsePosterior`: the mean is K(x_*, Z) alpha_u with
-alpha_u = L^-T m, the variance sigma_f^2 - k_*^T C k_* with C = L^-T (I - S S^T) L^-1 (the
+alpha_u = L^-T m, the variance sigma_f^2 - k_*^T C k_* with C = L^-T (I - R R^T) L^-1 (the
 collapsed optimum: K_uu^-1 - (K_uu + K_uf K_fu / sigma^2)^-1). These are the exact GP's alpha and
 Ky^-1 with Z in place of X, so ``predict_mean``, the planners and moment matching (PILCO's sparse
 moment matching) read them unchanged.
@@ -196,7 +196,7 @@ class SparseGP(GP):
 
     def _optimal_q(self):
         """The collapsed bound's optimal q(v) given the data: L, its mean m = L_B^-T c (E, M) and
-        covariance S S^T = B^-1 (E, M, M)."""
+        covariance R R^T = B^-1 (E, M, M)."""
         L, _, LB, c, _ = self._collapsed()
         m = torch.linalg.solve_triangular(LB.mT, c.unsqueeze(-1), upper=True).squeeze(-1)
         return L, m, torch.cholesky_inverse(LB)
@@ -214,7 +214,7 @@ class SparseGP(GP):
 
     # ----- the uncollapsed bound (SVGP) -----------------------------------------------------------
     def _q_factor(self) -> torch.Tensor:
-        return torch.tril(self.q_sqrt)                                       # (E, M, M) S
+        return torch.tril(self.q_sqrt)                                       # (E, M, M) R
 
     @torch.no_grad()
     def place_inducing(self, seed: int = 0) -> None:
@@ -236,17 +236,17 @@ class SparseGP(GP):
         if not (_is_count(n_total) and n_total >= x.shape[0]):
             raise ValueError(f"n_total must be an integer >= the batch size {x.shape[0]}, got {n_total!r}")
         x, y = x.to(self.train_x.dtype), y.to(self.train_x.dtype)
-        L, S, m = self._kuu_factor(), self._q_factor(), self.q_mean
+        L, R, m = self._kuu_factor(), self._q_factor(), self.q_mean
         a = torch.linalg.solve_triangular(L, rbf(self.inducing_x, x, self.lengthscale, self.outputscale),
                                           upper=False)                        # (E, M, b) L^-1 K_uf
         r = (y - self.prior_mean(x)).mT                                      # (E, b)
         mean = (a * m.unsqueeze(-1)).sum(-2)                                 # (E, b) a_i^T m
-        var = self.outputscale[:, None] - a.square().sum(-2) + (S.mT @ a).square().sum(-2)
+        var = self.outputscale[:, None] - a.square().sum(-2) + (R.mT @ a).square().sum(-2)
         s2 = self.noise[:, None]
         expected = -0.5 * (LOG_2PI + torch.log(s2)) - ((r - mean).square() + var) / (2 * s2)
         M = m.shape[-1]
-        kl = 0.5 * (S.square().sum((-2, -1)) + m.square().sum(-1) - M
-                    - 2 * torch.log(S.diagonal(dim1=-2, dim2=-1).abs()).sum(-1))
+        kl = 0.5 * (R.square().sum((-2, -1)) + m.square().sum(-1) - M
+                    - 2 * torch.log(R.diagonal(dim1=-2, dim2=-1).abs()).sum(-1))
         return n_total / x.shape[0] * expected.sum(-1) - kl
 
     def variational_mean(self, x: torch.Tensor) -> torch.Tensor:
@@ -260,6 +260,6 @@ class SparseGP(GP):
 
     def variational_posterior(self) -> SparsePosterior:
         """The posterior of the current q(v) (differentiable)."""
-        S = self._q_factor()
-        return whitened_posterior(self._inducing_now(), self._kuu_factor(), self.q_mean, S @ S.mT,
+        R = self._q_factor()
+        return whitened_posterior(self._inducing_now(), self._kuu_factor(), self.q_mean, R @ R.mT,
                                   self.lengthscale, self.outputscale, self.noise, self.mean)
