@@ -84,51 +84,43 @@ def test_the_built_pages_read_offline(gp_build):
     assert (tmp_path / "screenshots" / "03_3_gaussian_processes.png").stat().st_size > 10_000
 
 
-def test_site_check_names_raw_tables_and_tracebacks(tmp_path):
+def site_problems(folder: Path, main: str, head: str = "") -> list[str]:
+    """What site-check says of one page with the theme's sidebar and previous / next links around
+    ``main`` (the page's content) and ``head`` in its head; skips without Chromium."""
     from lgp_minimal.teaching.site import _chromium, check_site
     if _chromium() is None:
         pytest.skip("no Chromium on this machine (.ci/run installs it)")
-    page = ('<html><body><div class="bd-sidebar-primary"></div><main><p>| a | b |\n|---|---|\n| 1 | 2 |</p>'
-            '<pre>Traceback (most recent call last):\n  File "x.py"</pre><a href="page.html#top">here</a>'
-            '<a href="05_9_missing.html">5.9</a></main>'
-            '<div class="prev-next-area"></div></body></html>')
-    (tmp_path / "page.html").write_text(page)
-    problems = check_site(tmp_path, tmp_path / "shots")
+    (folder / "page.html").write_text(f'<html><head>{head}</head><body><div class="bd-sidebar-primary"></div>'
+                                      f'<main>{main}</main><div class="prev-next-area"></div></body></html>')
+    return check_site(folder, folder / "shots")
+
+
+def test_site_check_names_raw_tables_and_tracebacks(tmp_path):
+    problems = site_problems(tmp_path, '<p>| a | b |\n|---|---|\n| 1 | 2 |</p>'
+                                       '<pre>Traceback (most recent call last):\n  File "x.py"</pre>'
+                                       '<a href="page.html#top">here</a><a href="05_9_missing.html">5.9</a>')
     assert problems == ["page.html: links to 05_9_missing.html, which is not in the built site",
                         "page.html: a Markdown table shown as raw pipe text", "page.html: an output holds a traceback"]
 
 
 def test_site_check_names_a_squashed_figure(tmp_path):
     from PIL import Image
-
-    from lgp_minimal.teaching.site import _chromium, check_site
-    if _chromium() is None:
-        pytest.skip("no Chromium on this machine (.ci/run installs it)")
     Image.new("RGB", (400, 100), "white").save(tmp_path / "wide.png")
-    page = ('<html><body><div class="bd-sidebar-primary"></div><main>'
-            '<img src="wide.png" style="width: 400px; height: 100px; max-width: 100px">'    # myst-nb's sizes,
-            '<img src="wide.png" style="width: 200px; height: 50px"></main>'                # narrowed; kept
-            '<div class="prev-next-area"></div></body></html>')
-    (tmp_path / "page.html").write_text(page)
-    assert check_site(tmp_path, tmp_path / "shots") == [
-        "page.html: figure 1 is drawn 100 x 100 px, its image is 400 x 100 (squashed)"]
+    problems = site_problems(tmp_path, '<img src="wide.png" style="width: 400px; height: 100px; max-width: 100px">'
+                                       '<img src="wide.png" style="width: 200px; height: 50px">')   # narrowed; kept
+    assert problems == ["page.html: figure 1 is drawn 100 x 100 px, its image is 400 x 100 (squashed)"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["page.html", "shots", "wide.png"]   # no copy left
 
 
 def test_site_check_names_missing_files_wide_content_lifted_math_and_a_failed_chapter(tmp_path):
-    from lgp_minimal.teaching.site import _chromium, check_site
-    if _chromium() is None:
-        pytest.skip("no Chromium on this machine (.ci/run installs it)")
-    page = ('<html><head><meta name="viewport" content="width=device-width, initial-scale=1">'
-            '<style>@font-face { font-family: TeX; src: url(fonts/TeX-Main.otf); } '
-            'span.math { display: inline-flex; font-family: TeX; } main { width: 300px; }</style></head><body>'
-            '<div class="bd-sidebar-primary"></div><main><p>a formula <span class="math">x</span></p>'
-            '<pre style="overflow: auto">' + "x" * 400 + '</pre>'
-            '<div class="admonition error lgp-failed">this chapter did not finish building</div>'
-            '<p style="width: 600px">a line wider than a phone</p></main>'
-            '<div class="prev-next-area"></div></body></html>')
-    (tmp_path / "page.html").write_text(page)
-    problems = check_site(tmp_path, tmp_path / "shots")
+    problems = site_problems(
+        tmp_path,
+        '<p>a formula <span class="math">x</span></p><pre style="overflow: auto">' + "x" * 400 + '</pre>'
+        '<div class="admonition error lgp-failed">this chapter did not finish building</div>'
+        '<p style="width: 600px">a line wider than a phone</p>',
+        head='<meta name="viewport" content="width=device-width, initial-scale=1"><style>@font-face { font-family: '
+             'TeX; src: url(fonts/TeX-Main.otf); } span.math { display: inline-flex; font-family: TeX; } '
+             'main { width: 300px; }</style>')
     assert problems == [
         "page.html: requests fonts/TeX-Main.otf, which is not in the built folder (404)",
         "page.html: MathJax did not typeset the page",
