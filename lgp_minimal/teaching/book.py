@@ -70,11 +70,11 @@ def chapter_guide(book_dir: Path | None = None, build_dir: Path | None = None) -
     to read first (from the chapter itself) and its build time (``load_chapter_times``), with a
     line saying where the times come from."""
     times, origin = load_chapter_times(build_dir)
-    rows = ["| chapter | read first | build time |", "|---|---|---|"]
+    rows = ["| chapter | read first | build time (budget, device) |", "|---|---|---|"]
     for path in select_chapters(Path(book_dir or REPO_ROOT / "book"), None):
         nb = nbformat.read(path, as_version=4)
         t = times.get(path.stem)
-        when = f"{t['seconds'] / 60:.1f} min ({t['budget']}, {t['device']})" if t else "not built yet"
+        when = f"{t['seconds'] / 60:.1f} min (budget {t['budget']}, {t['device']})" if t else "not built yet"
         rows.append(f"| `{path.stem}`: {chapter_title(nb, path.stem)} | {read_first(nb) or '-'} | {when} |")
     total = sum(t["seconds"] for t in times.values())
     note = (f"Build times from {origin} ({total / 60:.0f} min in all), with the book's stored "
