@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(str(err))
         return 0
     if args.command == "site-check":
-        from .teaching.site import check_site
+        from .teaching.site_check import check_site
 
         html_dir = args.build_dir / "html"
         if not (html_dir / "index.html").exists():

@@ -78,7 +78,7 @@ def test_output_traces_names_paths_warnings_and_kernel_messages():
 def test_the_built_pages_read_offline(gp_build):
     """In headless Chromium with no name resolution: nothing from the internet, math typeset, the
     table of contents and previous / next links on every page; screenshots in the build folder."""
-    from lgp_minimal.teaching.site import check_site
+    from lgp_minimal.teaching.site_check import check_site
     tmp_path, _ = gp_build
     assert check_site(tmp_path / "html", tmp_path / "screenshots") == []
     assert (tmp_path / "screenshots" / "03_3_gaussian_processes.png").stat().st_size > 10_000
@@ -87,7 +87,7 @@ def test_the_built_pages_read_offline(gp_build):
 def site_problems(folder: Path, main: str, head: str = "") -> list[str]:
     """What site-check says of one page with the theme's sidebar and previous / next links around
     ``main`` (the page's content) and ``head`` in its head; skips without Chromium."""
-    from lgp_minimal.teaching.site import _chromium, check_site
+    from lgp_minimal.teaching.site_check import _chromium, check_site
     if _chromium() is None:
         pytest.skip("no Chromium on this machine (.ci/run installs it)")
     (folder / "page.html").write_text(f'<html><head>{head}</head><body><div class="bd-sidebar-primary"></div>'

@@ -291,7 +291,7 @@ def marked_class(tmp_path_factory):
 def test_an_instructor_only_check_is_graded_but_never_shipped():
     exercise = make_exercise(_marked_solution())
     assert not any("square(-2)" in c.source for c in exercise.cells)
-    from lgp_minimal.teaching.grading import with_official_checks
+    from lgp_minimal.teaching.check_cells import with_official_checks
     plain = make_exercise(_marked_solution())
     for c in plain.cells:                       # a notebook made without the cells' places
         c.metadata.pop("lgp_exercise_cell", None)

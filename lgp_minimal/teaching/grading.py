@@ -35,13 +35,10 @@ submission: a submission that changed them stops the grading with its name.
 """
 from __future__ import annotations
 
-import ast
-import copy
 import csv
 import hashlib
 import io
 import os
-import re
 import secrets
 import shutil
 import signal
@@ -53,15 +50,14 @@ from pathlib import Path
 import nbformat
 
 from ..files import atomic_write
-from .exercise_generation import CELL_KEY, is_hidden
-from .feedback import GUARD_KEY, FeedbackFolder, check_folder, feedback_notebook
+from .check_cells import check_imports, guarded, official_checks, score_check, with_official_checks
+from .feedback import FeedbackFolder, feedback_notebook
 from .gradebook import check_gradebook_path, exercise_name, gradebook_csv
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
 from .rubric import Question, answer, read_marks, template, written_questions
 from .sandbox import isolation, kernel_prefix
 
-CHECK_TAG = "check"
 HEADER = ["student", "notebook", "check", "points", "max", "message"]
 LIBRARY = Path(__file__).resolve().parents[1]       # lgp_minimal/: the checks and their references
 
@@ -86,111 +82,6 @@ class GradedNotebook:
     submission: nbformat.NotebookNode | None = None
     questions: tuple[Question, ...] = ()
     token: str = ""
-
-
-def _is_check(cell) -> bool:
-    return CHECK_TAG in cell.get("metadata", {}).get("tags", [])
-
-
-def official_checks(solution: nbformat.NotebookNode) -> list[tuple[int, nbformat.NotebookNode]]:
-    """(index in the solution, cell) of every check cell of a solution notebook."""
-    return [(i, c) for i, c in enumerate(solution.cells) if c.cell_type == "code" and _is_check(c)]
-
-
-def with_official_checks(submission: nbformat.NotebookNode,
-                         solution: nbformat.NotebookNode) -> nbformat.NotebookNode:
-    """The submission with its check cells replaced by the solution's: every cell tagged ``check``
-    or standing where a check stood is dropped, and each official check goes back before the first
-    kept cell that came after it in the exercise (or, for a notebook without the cells' places,
-    where its k-th check cell was, with the instructor-only checks that follow that check in the
-    solution)."""
-    checks = official_checks(solution)
-    nb = copy.deepcopy(submission)
-    pending = [(k, i, _graded(official, k)) for k, (i, official) in enumerate(checks)]
-    cells = []
-    if any(CELL_KEY in c.metadata for c in nb.cells):
-        places = {i for i, _ in checks}
-        for c in nb.cells:
-            place = c.metadata.get(CELL_KEY)
-            if _is_check(c) or place in places:
-                continue
-            while pending and place is not None and pending[0][1] < place:
-                cells.append(pending.pop(0)[2])
-            cells.append(c)
-    else:
-        for c in nb.cells:
-            if is_hidden(c):                          # a solution graded as it is: its own copy goes
-                continue
-            if not _is_check(c):
-                cells.append(c)
-                continue
-            hidden_next = lambda: pending and is_hidden(checks[pending[0][0]][1])
-            while hidden_next():                      # instructor-only checks before this one
-                cells.append(pending.pop(0)[2])
-            if pending:                               # this check's official cell
-                cells.append(pending.pop(0)[2])
-            while hidden_next():                      # and the instructor-only checks after it
-                cells.append(pending.pop(0)[2])
-    nb.cells = cells + [cell for _, _, cell in pending]
-    return nb
-
-
-def _graded(official, k: int):
-    cell = copy.deepcopy(official)
-    cell.outputs, cell.execution_count = [], None
-    cell.metadata["grade_id"] = f"check {k + 1}"
-    return cell
-
-
-GUARD = """\
-import sys as _lgp_sys
-_lgp_sys.settrace(None)
-_lgp_sys.setprofile(None)
-_lgp_ip = get_ipython()
-_lgp_own = lambda f: (getattr(f, "__module__", None) or type(f).__module__ or "").startswith(("IPython.", "ipykernel", "matplotlib_inline"))
-_lgp_ip.input_transformers_cleanup[:] = [t for t in _lgp_ip.input_transformers_cleanup if _lgp_own(t)]
-_lgp_ip.input_transformers_post[:] = []
-_lgp_ip.ast_transformers[:] = []
-_lgp_ip.set_custom_exc((), None)
-for _lgp_event, _lgp_callbacks in _lgp_ip.events.callbacks.items():
-    _lgp_callbacks[:] = [c for c in _lgp_callbacks if _lgp_own(c)]
-for _lgp_name in [m for m in _lgp_sys.modules if m == "lgp_minimal" or m.startswith("lgp_minimal.")]:
-    del _lgp_sys.modules[_lgp_name]
-{imports}
-"""
-
-
-def check_imports(solution: nbformat.NotebookNode) -> str:
-    """The solution's imports of check functions (``from lgp_minimal.teaching.exercises import
-    ...``), one statement per line: what the guard imports afresh before each check."""
-    found = []
-    for cell in solution.cells:
-        if cell.cell_type != "code":
-            continue
-        try:
-            tree = ast.parse(cell.source)
-        except SyntaxError:
-            continue
-        found += [ast.unparse(node) for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-                  and (node.module or "").startswith("lgp_minimal.teaching.exercises")]
-    return "\n".join(dict.fromkeys(found))
-
-
-def guarded(nb: nbformat.NotebookNode, imports: str, token: str) -> nbformat.NotebookNode:
-    """The notebook with a guard cell (:data:`GUARD`) before each official check and, at the end
-    of each check, a line that prints ``token``."""
-    cells = []
-    for cell in nb.cells:
-        if "grade_id" in cell.get("metadata", {}):
-            guard = nbformat.v4.new_code_cell(GUARD.format(imports=imports))
-            guard.metadata[GUARD_KEY] = True
-            cells.append(guard)
-            cell = copy.deepcopy(cell)
-            cell.source = f"{cell.source}\nprint({token!r})"
-        cells.append(cell)
-    out = copy.deepcopy(nb)
-    out.cells = cells
-    return out
 
 
 def _kernel_manager(folder: Path, hide: list[Path]):
@@ -239,22 +130,6 @@ def _run(nb: nbformat.NotebookNode, folder: Path, cwd: Path, timeout: int, hide:
     return nb
 
 
-def _score(cell, ran_all: str | None, token: str) -> tuple[bool, str]:
-    errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
-    if errors:
-        e = errors[0]
-        if e.get("ename") == "KeyboardInterrupt":
-            return False, "interrupted: ran past the time limit"
-        first = str(e.get("evalue") or "").strip().splitlines()
-        return False, f"{e.get('ename')}: {first[0][:300] if first else ''}"
-    if cell.get("execution_count") is None:
-        return False, f"did not run ({ran_all})" if ran_all else "did not run"
-    printed = "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
-    if token not in printed:
-        return False, "the official check did not run to its end (the notebook changed how cells run)"
-    return True, "passed"
-
-
 def solution_for(path: Path, solutions_dir: Path) -> tuple[Path | None, str]:
     """The solution of a submitted notebook: the same file name, or the name an LMS download gives a
     second copy (``name (1).ipynb``, ``name-1.ipynb``) with a note saying so; (None, "") if none."""
@@ -296,7 +171,7 @@ def grade_notebook(path: Path, student: str, solutions_dir: Path, timeout: int =
     rows = []
     for cell in graded.cells:
         if "grade_id" in cell.get("metadata", {}):
-            ok, message = _score(cell, problem, token)
+            ok, message = score_check(cell, problem, token)
             top = float(cell.metadata.get("points", 1))
             rows.append(Grade(student, path.name, cell.metadata["grade_id"], top if ok else 0.0, top, message + renamed))
     return GradedNotebook(rows, graded, submission, questions, token)
@@ -398,7 +273,6 @@ def grade(submissions_dir: Path, solutions_dir: Path, out_csv: Path | None = Non
                        ("--rubric", rubric_path)):
         _outside(path, submissions_dir, what)
     check_gradebook_path(outputs["gradebook"])
-    check_folder(outputs["feedback"])
     paths = [p for p in sorted(submissions_dir.rglob("*.ipynb")) if ".ipynb_checkpoints" not in p.parts]
     students = {p: (p.relative_to(submissions_dir).parts[0] if len(p.relative_to(submissions_dir).parts) > 1 else "-")
                 for p in paths}
