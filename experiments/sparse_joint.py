@@ -31,7 +31,7 @@ from lgp_minimal.latent_training import latent_multistep_errors
 from lgp_minimal.recipes import PENDULUM, joint_recipe, rollouts, sparse_joint_recipe
 from lgp_minimal.results import cached_row, run_experiment
 from lgp_minimal.store import artefact_key
-from lgp_minimal.swing_up import THESIS, agent_row, row_key
+from lgp_minimal.swing_up import THESIS, agent_row, judged_return, row_key
 from lgp_minimal.trained_models import get_model
 
 HORIZON = 10                                   # Fig. 5.20's prediction steps
@@ -70,7 +70,7 @@ def agent_study(budget, device=None, cache=None, report=None) -> list[dict]:
                                 "latent_std": got.model.encode_rollouts(train).std(0).tolist()})
             return row
         key = artefact_key({"study": "sparse_joint", "row": row_key(agent, recipe, budget, method=method)})
-        rows.append(cached_row(cache, key, compute))
+        rows.append(judged_return(cached_row(cache, key, compute)))
         if report is not None:
             report(rows[-1])
     return rows

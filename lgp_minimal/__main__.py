@@ -35,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     book.add_argument("--build-dir", type=Path, default=None, help="default: build/")
     book.add_argument("--timeout", type=int, default=3600, help="seconds per cell")
     check = sub.add_parser("site-check", help="open the built pages in headless Chromium, offline, and "
-                           "report what a reader would find wrong; screenshots go to build/screenshots")
+                           "report what a reader would find wrong (and in the executed chapters: printed paths, warnings, "
+                           "verdicts that differ from the results page); screenshots go to build/screenshots")
     check.add_argument("--build-dir", type=Path, default=REPO_ROOT / "build")
     models = sub.add_parser("models", help="retrain the book's stored models from scratch (or --check them)")
     models.add_argument("--budget", choices=list(BUDGETS), default="cpu",
@@ -121,7 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         html_dir = args.build_dir / "html"
         if not (html_dir / "index.html").exists():
             parser.error(f"no built site in {html_dir}; run `make book` first")
-        problems = check_site(html_dir, args.build_dir / "screenshots")
+        from .teaching.book import build_problems
+
+        problems = build_problems(args.build_dir) + check_site(html_dir, args.build_dir / "screenshots")
         print("\n".join(problems) if problems else
               f"every page of {html_dir} reads offline; screenshots in {args.build_dir / 'screenshots'}")
         return 1 if problems else 0

@@ -49,6 +49,11 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
             raise ValueError(f"a row's 'better' is 'lower', 'higher' or None, got {row['better']!r} "
                              f"({row['quantity']})")
         rule = row.get("criterion")
+        thesis = row.get("thesis")
+        if thesis is not None and not isinstance(thesis, str) and row.get("better") is None and rule is None:
+            raise ValueError(f"the row {row['quantity']!r} has a thesis value but no direction: say which side "
+                             "is better (better='lower' or 'higher') or give the chapter's own rule "
+                             "(criterion={'text': ..., 'met': ...})")
         if rule is not None and not (isinstance(rule, dict) and isinstance(rule.get("text"), str)
                                      and isinstance(rule.get("met"), bool)):
             raise ValueError(f"a row's 'criterion' is {{'text': str, 'met': bool}}, got {rule!r} ({row['quantity']})")
@@ -125,6 +130,54 @@ def _md(v) -> str:
     if v is None:
         return ""
     return (f"{v:.4g}" if isinstance(v, float) else str(v)).replace("|", "/").replace("\n", " ")
+
+
+BESIDE_THESIS_HEADER = "| quantity | this book | thesis | verdict |"
+
+
+def beside_thesis(rows: list[dict], budget: str) -> str:
+    """The rows that have a thesis value, as the Markdown table a chapter shows under its results:
+    quantity, this book's value, the thesis's, and the :func:`verdict` the results page gives."""
+    lines = [BESIDE_THESIS_HEADER, "|---|---|---|---|"]
+    lines += [f"| {_md(row['quantity'])} | {_md(_plain(row['value']))} | {_md(_plain(row['thesis']))} | "
+              f"{verdict(row, budget)} |" for row in rows if row.get("thesis") is not None]
+    return "\n".join(lines)
+
+
+def shown_verdicts(nb: dict) -> dict[str, str]:
+    """{quantity: verdict} of every :func:`beside_thesis` table an executed notebook displays."""
+    shown = {}
+    for cell in nb.get("cells", []):
+        for out in cell.get("outputs", []):
+            text = out.get("data", {}).get("text/markdown", "")
+            text = "".join(text) if isinstance(text, list) else text
+            if BESIDE_THESIS_HEADER not in text:
+                continue
+            for line in text.split(BESIDE_THESIS_HEADER, 1)[1].splitlines()[2:]:
+                cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+                if len(cells) == 4:
+                    shown[cells[0]] = cells[3]
+    return shown
+
+
+def verdict_disagreements(nb: dict, record: dict) -> list[str]:
+    """Where the chapter (its executed notebook ``nb``) and the results page (its ``record``) say
+    different things: a row with a thesis value whose verdict the chapter does not show, or shows
+    otherwise; a verdict the chapter shows for a row the record lacks. [] when they agree."""
+    shown = shown_verdicts(nb)
+    problems, recorded = [], set()
+    for row in record["rows"]:
+        if row.get("thesis") is None:
+            continue
+        quantity, judged = _md(row["quantity"]), verdict(row, record["budget"])
+        recorded.add(quantity)
+        if quantity not in shown:
+            problems.append(f"{quantity!r}: the results page says {judged!r}, the chapter shows no verdict")
+        elif shown[quantity] != judged:
+            problems.append(f"{quantity!r}: the results page says {judged!r}, the chapter {shown[quantity]!r}")
+    problems += [f"{q!r}: the chapter says {v!r}, the record has no such row" for q, v in shown.items()
+                 if q not in recorded]
+    return problems
 
 
 def build_status(status: str) -> str:

@@ -91,6 +91,13 @@ def _row(agent: str, role: str, seed, data: dict, thesis, table: str = "Table 5.
             "thesis": thesis, "note": note, "data": {"agent": agent, "role": role, "seed": seed, **data}}
 
 
+def judged_return(row: dict) -> dict:
+    """An agent's row (computed or read from a cache written before rows carried it) with the
+    direction its verdict reads: a higher return is better."""
+    row["better"] = "higher"
+    return row
+
+
 def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, device,
               reward_seed: int, table: str = "Table 5.4", thesis_returns: dict | None = THESIS_RETURNS) -> dict:
     """The row of one agent (as :func:`study_agents` lists them: ``recipe`` None for the simulator,
@@ -180,8 +187,8 @@ def swing_up_study(budget: Budget, device=None, cache: str | Path | None = None,
         if (method is not None and method not in methods) or (only is not None and agent not in only):
             continue
         key = row_key(agent, recipe, budget, reward_seed, method)
-        row = cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget, device,
-                                                        reward_seed))
+        row = judged_return(cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget,
+                                                                      device, reward_seed)))
         row["data"].setdefault("method", method)
         rows.append(row)
         if report is not None:
@@ -214,8 +221,8 @@ def system_study(env_id: str, budget: Budget, device=None, cache: str | Path | N
     rows = []
     for agent, role, recipe, method in system_agents(env_id, budget):
         key = row_key(f"{env_id} {agent}", recipe, budget)
-        row = cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget, device, 0,
-                                                        table=table, thesis_returns=None))
+        row = judged_return(cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget,
+                                                                      device, 0, table=table, thesis_returns=None)))
         rows.append(row)
         if report is not None:
             report(row)

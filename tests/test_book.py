@@ -57,8 +57,9 @@ def test_book_builds_the_gp_chapter(gp_build):
               and ("FloatProgress" in o["data"].get("text/plain", "") or "%|" in o["data"].get("text/plain", ""))]
     assert not frozen
     assert not [o for o in outputs if o.output_type == "stream" and "\r" in o.text]
-    from lgp_minimal.teaching.book import output_traces
-    assert output_traces(executed) == []
+    from lgp_minimal.teaching.book import build_problems
+    assert build_problems(tmp_path) == []          # no trace; its verdict table agrees with its record
+    assert "| quantity | this book | thesis | verdict |" in json.dumps(executed.cells[28].outputs)
 
 
 def test_output_traces_names_paths_warnings_and_kernel_messages():
@@ -293,3 +294,79 @@ def test_sigterm_stops_the_book_without_publishing_the_interrupted_chapter(tmp_p
     assert "lgp_minimal/teaching" not in out and "lgp_minimal/__main__" not in out, out
     assert not (tmp_path / "notebooks" / "03_3_gaussian_processes.ipynb").exists()
     assert not (tmp_path / "html").exists()
+
+
+def test_a_notebook_cell_that_prints_a_trace_fails_the_test_run(tmp_path):
+    """The page_traces plugin: under nbval, a cell that prints a path or a warning fails, one that
+    prints a number passes."""
+    import subprocess
+    import sys
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("print('RMSE 0.1')"),
+                                         nbformat.v4.new_code_cell("from pathlib import Path; print(Path('results'))"),
+                                         nbformat.v4.new_code_cell("print(repr(__import__('pathlib').Path('x.json')))"),
+                                         nbformat.v4.new_code_cell("import warnings; warnings.warn('careful')")])
+    nbformat.write(nb, tmp_path / "page.ipynb")
+    run = subprocess.run([sys.executable, "-m", "pytest", str(tmp_path / "page.ipynb"), "--nbval-lax",
+                          "--nbval-current-env", "-p", "no:cacheprovider", "-p", "lgp_minimal.teaching.page_traces",
+                          "-q", "-rf"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert "2 failed, 2 passed" in run.stdout, run.stdout
+    assert "a printed path object" in run.stdout and "a warning" in run.stdout
+
+
+def _executed(markdown_outputs: list[str]) -> dict:
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x")])
+    nb.cells[0].outputs = [nbformat.v4.new_output("display_data", data={"text/markdown": m, "text/plain": "<Markdown>"})
+                           for m in markdown_outputs]
+    return nb
+
+
+def test_the_chapter_and_the_results_page_give_each_row_the_same_verdict():
+    """verdict_disagreements: a chapter's "Beside the thesis" table against its record, as the
+    results page judges it; a row left out, judged otherwise, or not in the record is named."""
+    from lgp_minimal.results import beside_thesis, verdict_disagreements
+    rows = [{"quantity": "Table 5.3 RMSE", "value": 0.0061, "thesis": 0.007, "better": "lower", "note": ""},
+            {"quantity": "Table 5.4 seed 1", "value": -360.1, "thesis": -348.9, "better": "higher", "note": "",
+             "criterion": {"text": "6.2 % less reward than the physical GP; within 5 % counts", "met": False}},
+            {"quantity": "a time (s)", "value": 1.0, "thesis": None, "note": ""}]
+    record = {"chapter": "x", "budget": "cpu", "rows": rows}
+    table = beside_thesis(rows, "cpu")
+    assert "reproduced (better: -13%)" in table and "not reproduced (6.2 % less reward" in table
+    assert "a time" not in table                                     # no thesis value: not judged
+    assert verdict_disagreements(_executed([table]), record) == []
+    # the chapter shows an older judgement of seed 1 (the 10 % band)
+    stale = table.replace("not reproduced (6.2 % less reward than the physical GP; within 5 % counts)",
+                          "reproduced (within 10%)")
+    assert verdict_disagreements(_executed([stale]), record) == [
+        "'Table 5.4 seed 1': the results page says 'not reproduced (6.2 % less reward than the physical GP; "
+        "within 5 % counts)', the chapter 'reproduced (within 10%)'"]
+    # the chapter shows no table, or the table of another run with a row the record lacks
+    assert len(verdict_disagreements(_executed([]), record)) == 2
+    other = beside_thesis(rows[:1] + [{"quantity": "Table 5.1 AE", "value": 2.0, "thesis": 0.29, "better": "lower"}], "cpu")
+    found = verdict_disagreements(_executed([other]), record)
+    assert [f.split(":")[0] for f in found] == ["'Table 5.4 seed 1'", "'Table 5.1 AE'"]
+
+
+def test_a_thesis_number_without_a_direction_is_refused(tmp_path):
+    from lgp_minimal.results import save_result
+    with pytest.raises(ValueError, match="no direction.*better='lower' or 'higher'"):
+        save_result("x", [{"quantity": "RMSE", "value": 0.1, "thesis": 0.2}], budget="cpu", seed=0, wall_time_s=1,
+                    results_dir=tmp_path)
+    assert not (tmp_path / "x.json").exists()
+    save_result("x", [{"quantity": "claim", "value": "holds", "thesis": "holds"},
+                      {"quantity": "noise", "value": 0.6, "thesis": 0.5, "criterion": {"text": "r", "met": True}}],
+                budget="cpu", seed=0, wall_time_s=1, results_dir=tmp_path)
+
+
+def test_build_problems_names_traces_and_disagreeing_verdicts(tmp_path):
+    from lgp_minimal.results import save_result
+    from lgp_minimal.teaching.book import build_problems
+    (tmp_path / "notebooks").mkdir()
+    rows = [{"quantity": "Table 5.3 RMSE", "value": 0.0061, "thesis": 0.007, "better": "lower"}]
+    save_result("ch", rows, budget="cpu", seed=0, wall_time_s=1, results_dir=tmp_path / "results")
+    nb = _executed(["| quantity | this book | thesis | verdict |\n|---|---|---|---|\n"
+                    "| Table 5.3 RMSE | 0.0061 | 0.007 | not reproduced (-13%) |"])
+    nb.cells[0].outputs.append(nbformat.v4.new_output("stream", name="stdout", text="wrote PosixPath('x')\n"))
+    nbformat.write(nb, tmp_path / "notebooks" / "ch.ipynb")
+    found = build_problems(tmp_path)
+    assert len(found) == 2 and "a printed path object" in found[0]
+    assert "the results page says 'reproduced (better: -13%)', the chapter 'not reproduced (-13%)'" in found[1]

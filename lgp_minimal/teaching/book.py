@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -32,7 +33,7 @@ from tqdm import tqdm
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
-from ..results import RESULTS_ENV_VAR, load_results, summary_tables
+from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
@@ -156,18 +157,34 @@ def output_traces(nb: nbformat.NotebookNode) -> list[str]:
     """What an executed notebook's outputs show that belongs to the build, not the lesson: printed
     paths (a ``PosixPath`` or the building machine's folders), warnings, kernel messages; one
     "cell k: what (the text)" per finding."""
-    import re
+    return [f"cell {i}: {trace}" for i, cell in enumerate(nb.cells) for trace in traces(cell.get("outputs", []))]
 
+
+def traces(outputs: list) -> list[str]:
+    """:func:`output_traces` for one cell's outputs (nbformat output dicts): "what (the text)"."""
     found = []
-    for i, cell in enumerate(nb.cells):
-        for out in cell.get("outputs", []):
-            text = out.get("text", "") if out.get("output_type") == "stream" else \
-                out.get("data", {}).get("text/plain", "") + out.get("data", {}).get("text/markdown", "")
-            for pattern, what in TRACE_PATTERNS.items():
-                hit = re.search(pattern, str(text))
-                if hit:
-                    found.append(f"cell {i}: {what} ({hit.group(0)[:60]!r})")
+    for out in outputs:
+        text = out.get("text", "") if out.get("output_type") == "stream" else \
+            out.get("data", {}).get("text/plain", "") + out.get("data", {}).get("text/markdown", "")
+        for pattern, what in TRACE_PATTERNS.items():
+            hit = re.search(pattern, str(text))
+            if hit:
+                found.append(f"{what} ({hit.group(0)[:60]!r})")
     return found
+
+
+def build_problems(build_dir: Path) -> list[str]:
+    """What the executed chapters of a build (``build_dir/notebooks``, ``build_dir/results``) show
+    that a reader must not find: the traces of :func:`output_traces`, and every verdict on which a
+    chapter and the results page disagree (``results.verdict_disagreements``)."""
+    problems = []
+    for path in sorted((Path(build_dir) / "notebooks").glob("*.ipynb")):
+        nb = nbformat.read(path, 4)
+        problems += [f"{path.stem}, {trace}: not for a reader's page" for trace in output_traces(nb)]
+        record = Path(build_dir) / "results" / f"{path.stem}.json"
+        if record.is_file():
+            problems += [f"{path.stem}, {p}" for p in verdict_disagreements(nb, read_record(record))]
+    return problems
 
 
 def _sharp_figures_profile(folder: Path) -> Path:
@@ -240,8 +257,6 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
                 runs.append(run)
                 status = "ok" if run.error is None else f"FAILED in {run.error}"
                 tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
-                for trace in output_traces(nb):
-                    tqdm.write(f"    {path.stem}, {trace}: not for a reader's page")
     except KeyboardInterrupt:
         if runs:
             update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
@@ -249,6 +264,8 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
               "written and the site was not published; run the command again to build the rest")
         return 130
     times = update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
+    for problem in build_problems(build_dir):
+        print(f"  {problem}")
     write_summary(load_results(results_dir), results_dir / "SUMMARY.md", times)
     print(f"Chapter times: {results_dir / 'SUMMARY.md'} (this build: {sum(r.seconds for r in runs) / 60:.1f} min)")
     site_error = publish_site(build_dir, budget.name, device)
