@@ -133,16 +133,19 @@ class GPFitKind(ModelKind):
 
 
 class PhysicalGPKind(GPFitKind):
-    """Section 5.6's GP dynamics on physical states, fitted on its rollouts."""
+    """Section 5.6's GP dynamics on physical states, fitted on its rollouts (with ``validation``
+    rollouts in the recipe, the one-step RMSE on them at every step)."""
 
     kind = "physical_gp"
 
     def train(self, recipe, base, checkpoint, device, progress):
         c = recipe.config
         (data,) = rollouts(c["data"], progress)
+        held_out = rollouts(c["validation"], progress)[0] if "validation" in c else None   # chapter 5.6
         model = gp_dynamics(c, data.states.shape[-1], data.actions.shape[-1])
         history = model.fit(*transitions(data.states, data.actions), iterations=c["iterations"],
-                            lr=c["lr"], progress=progress)
+                            lr=c["lr"], progress=progress,
+                            validation=None if held_out is None else transitions(held_out.states, held_out.actions))
         return model, history
 
     def load(self, recipe, state, base):

@@ -44,6 +44,7 @@ SNAPSHOT_VARIANTS = ("AE", "VAE", "AE + motion term")    # Figs. 5.4 / 5.5: late
 MOTION_WEIGHT = 20.0                 # lambda of the motion term (experiments/autoencoder_training.py)
 PIXEL_NOISE = 0.01                   # Section 5.2
 PHYSICAL_DATA_SEED = 2000            # the random rollouts every chapter fits its physical-state GP on
+STATES_DATA_SEEDS = (1, 2)           # chapter 5.6's rollouts: training and held-out
 GP_FIT = {"lr": 0.1, "outputscale_prior": list(OUTPUTSCALE_PRIOR),      # Section 5.6's fit
           "lengthscale_prior": list(LENGTHSCALE_PRIOR), "snr_penalty": True, "noise_bound": 1e-4}
 
@@ -77,7 +78,7 @@ def rollouts(spec: dict, progress: bool = True) -> tuple[Rollouts, ...]:
                          f"version {DATA_VERSION}")
     r = collect_rollouts(spec["env_id"], sum(spec["split"]), spec["length"], seed=spec["seed"],
                          action_repeat=spec["action_repeat"], pixel_noise=spec["pixel_noise"],
-                         progress=progress)
+                         progress=progress, **spec.get("env_kwargs", {}))
     return r.split(*spec["split"])
 
 
@@ -245,6 +246,25 @@ def physical_gp_recipe(env_id: str, budget: Budget, action_repeat: int = 1) -> R
     return Recipe(f"{_env_name(env_id)} GP on physical states{_repeat(action_repeat)}", "physical_gp", config)
 
 
+STATES_NOISE_BOUNDS = (1e-4, 1e-6)   # chapter 5.6's Table 5.3: the thesis's bound, and float64's lower one
+
+
+def states_gp_recipe(env_id: str, budget: Budget, noise_bound: float = GP_FIT["noise_bound"]) -> Recipe:
+    """Chapter 5.6's GP dynamics on physical states: Section 5.6's fit on ``dynamics_rollouts``
+    random rollouts of ``dynamics_length`` steps of the system with its ``states_kwargs`` (the
+    thesis's unbounded CartPole track), with the one-step RMSE on as many held-out rollouts
+    recorded at every step (Fig. 5.7; ``config["validation"]``). ``noise_bound``: the
+    thesis's 1e-4, or Table 5.3's float64 variant 1e-6."""
+    _check_env(env_id)
+    kwargs = envs.system(env_id).states_kwargs
+    data, validation = ({**physical_spec(env_id, budget), "seed": seed, **({"env_kwargs": kwargs} if kwargs else {})}
+                        for seed in STATES_DATA_SEEDS)
+    config = {"env_id": env_id, "data": data, "validation": validation, "iterations": budget.dynamics_iterations,
+              **GP_FIT, "noise_bound": noise_bound}
+    bound = "" if noise_bound == GP_FIT["noise_bound"] else f", noise bound {noise_bound:g}"
+    return Recipe(f"{_env_name(env_id)} GP on physical states with validation{bound}", "physical_gp", config)
+
+
 def separate_recipe(env_id: str, budget: Budget, action_repeat: int = 1) -> Recipe:
     """Section 5.7.1's separate model: the AE (Pendulum) or VAE (CartPole) of the first seed,
     frozen, with a GP fitted on its latents of ``dynamics_rollouts`` x ``dynamics_length`` random
@@ -293,7 +313,8 @@ def book_recipes(budget: Budget) -> list[Recipe]:
     5.8 and 5.9 reuse, with their GP refit (Pendulum) and the latent agents' reward models (every
     Pendulum seed, the first on CartPole); chapter 6.1's sparse joint model of the first Pendulum
     seed and its reward model; the separate models of 5.7; and the GPs on
-    physical states of 4.7, 5.7, 5.8 and 5.9."""
+    physical states of 4.7, 5.7, 5.8 and 5.9, and chapter 5.6's with their validation curves, at both
+    of its noise bounds."""
     out = [autoencoder_recipe(env, v, budget, s) for env in THESIS_SYSTEMS for v in VARIANTS for s in budget.ae_seeds]
     out += [autoencoder_recipe(PENDULUM, v, budget, s) for v in MOTION_VARIANTS for s in budget.ae_seeds]
     first = budget.joint_seeds[0]
@@ -309,6 +330,7 @@ def book_recipes(budget: Budget) -> list[Recipe]:
             separate_recipe(CARTPOLE, budget, envs.system(CARTPOLE).action_repeat)]
     out += [physical_gp_recipe(PENDULUM, budget),
             physical_gp_recipe(CARTPOLE, budget, envs.system(CARTPOLE).action_repeat)]
+    out += [states_gp_recipe(env, budget, bound) for env in THESIS_SYSTEMS for bound in STATES_NOISE_BOUNDS]
     for env_id in envs.SYSTEMS:
         if env_id not in THESIS_SYSTEMS:
             out += system_recipes(env_id, budget)

@@ -91,7 +91,7 @@ def evaluate_variant(model: Autoencoder, data: RepresentationData) -> dict:
 
 def latent_contents(z_train, z_test, data: RepresentationData, reconstructions=None) -> dict:
     """What a latent space holds of the physical state (Section 5.3's read-out, relative), for
-    latents of ``data``'s train and test observations (N, J) from any encoder (an AE of this
+    latents of ``data``'s train and test observations (N, latent_dim) from any encoder (an AE of this
     chapter or a joint model's), and, given the test reconstructions, its frame errors.
 
     Returns ``readout`` (S,): the SVR read-out RMSE of each state dimension over that dimension's

@@ -370,3 +370,11 @@ def test_build_problems_names_traces_and_disagreeing_verdicts(tmp_path):
     found = build_problems(tmp_path)
     assert len(found) == 2 and "a printed path object" in found[0]
     assert "the results page says 'reproduced (better: -13%)', the chapter 'not reproduced (-13%)'" in found[1]
+
+
+def test_the_notation_page_lists_every_letter_of_the_chapters():
+    from lgp_minimal.teaching.notation import math_symbols, undocumented_symbols
+    assert undocumented_symbols(ROOT / "book") == {}
+    # what counts as a symbol: letters, Greek and calligraphic letters, not TeX's words or code
+    assert math_symbols(r"$\mathbf u = L \mathbf{v}$, $$\frac{a}{b}\, \mathcal{H}$$ `$HOME` $\text{III}_x$") == \
+        {"u", "L", "v", "a", "b", "\\mathcal H", "x"}

@@ -47,6 +47,9 @@ class CartPoleEnv(FrameEnv):
     latent_dim = 5                         # Section 5.5
     action_repeat = 3                      # Section 5.7.2
     joint_autoencoder = "VAE"              # Section 5.7.1
+    # a model on physical states needs no frames, so it gets the thesis's unbounded track: a wall
+    # is a discontinuity no smooth GP predicts (chapter 5.6)
+    states_kwargs = {"x_limit": None}
     gravity, masscart, tau, force_mag = 9.8, 1.0, 0.02, 10.0
 
     def __init__(self, render_mode=None, masspole=0.1, length=0.5, invert_actions=False,

@@ -16,6 +16,8 @@ and the registry (``lgp_minimal.envs``) branches on which system it is:
 ``task_start``          the start of its control task (``control.mpc_episode``'s default)
 ``joint_autoencoder``   the Section 5.5 variant the separate model uses and the joint model starts
                         from ("AE" or "VAE", Section 5.7.1)
+``states_kwargs``       the environment's settings for a model that needs no images (chapter 5.6's
+                        GPs on physical states; default none)
 ``observe(states)``     (..., P) -> (..., S) float32; ``unobserve`` the inverse
 ``render_states``       (B, P) -> (B, H, W, 3) uint8 frames
 ``model_step(s, a)``    one environment step of B observed states (B, S) and actions (B, 1) in torch
@@ -72,6 +74,7 @@ class FrameEnv(gymnasium.Env):
     starts: tuple[str, ...] = ()
     task_start: str
     joint_autoencoder: str = "AE"
+    states_kwargs: dict = {}
 
     def __init__(self, render_mode, frame_size):
         if render_mode not in (None, "rgb_array"):

@@ -33,6 +33,7 @@ from tqdm import tqdm
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
+from ..provenance import machine
 from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
@@ -220,7 +221,7 @@ def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, 
     for r in runs:
         times[r.name] = {"seconds": round(r.seconds, 1), "budget": budget_name, "device": device,
                          "status": "ok" if r.error is None else f"FAILED: {r.error}",
-                         "built": time.strftime("%Y-%m-%d %H:%M")}
+                         "built": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(json.dumps(dict(sorted(times.items())), indent=1) + "\n")
     return times

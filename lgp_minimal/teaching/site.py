@@ -203,12 +203,20 @@ def results_markdown(results: list[dict], chapter_times: dict) -> str:
     tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)",
                             row_link=lambda name: f"[{short_name(name)}]({name}.ipynb)")
     split = tables.index("") + 1 if chapter_times else 0
+    machines = sorted({t.get("machine", "a machine not recorded") for t in chapter_times.values()})
     lines = ["# Results beside the thesis", "",
              "Every number the chapters recorded in this build, beside the thesis's value where the "
-             "thesis states one. **Verdict**: *reproduced* when within the tolerance given (relative "
-             "to the thesis's value; 10 % unless the row says otherwise), *not reproduced* with the "
-             "difference otherwise, *no thesis value* when the thesis reports none; numbers of the "
-             "`ci` budget are not compared.", "", "## The chapters of this build", "", *tables[:split],
+             "thesis states one, with the verdict each chapter's own *Beside the thesis* table gives it. "
+             "**Verdict**: *reproduced* when within the tolerance given (relative to the thesis's value; "
+             "10 % unless the row says otherwise), *reproduced (better)* past it on the side the row "
+             "names as better, *not reproduced* with the difference otherwise; a row its chapter judges "
+             "by its own rule (a bound, an ordering) carries the rule, and a result that needs a change "
+             "to the thesis's method says which; *no thesis value* when the thesis reports none; numbers "
+             "of the `ci` budget are not compared.", "",
+             *([f"The chapters were built on {'; '.join(machines)}. Float32 planning rounds differently "
+                "on other processors, so an episode's return may differ there in its later digits or "
+                "more (chapter 5.8 compares its live episode with the recorded one).", ""] if machines else []),
+             "## The chapters of this build", "", *tables[:split],
              "## The numbers", "", *tables[split:]]
     return "\n".join(lines) + "\n"
 
