@@ -84,15 +84,26 @@ def banner(budget_name: str, device: str) -> str:
     return text
 
 
+TITLE = r'(?:suptitle\(|set_title\(|\btitle=)f?"([^"]{8,})"'
+
+
 def _figure_title(source: str) -> str | None:
     """A cell's figure title as the cell writes it (``suptitle`` or ``set_title``, with the run's
-    values left out), or None."""
+    values left out), or None. A cell that draws several of the thesis's figures (titles that
+    start with "Fig.") gets all their titles, joined by "; "."""
+    numbered = list(dict.fromkeys(t for t in (_clean_title(m) for m in re.findall(TITLE, source))
+                                  if t and t.startswith("Fig")))
+    if len(numbered) > 1:
+        return "; ".join(numbered)
     found = (re.search(r'suptitle\(f?"([^"]{8,})"', source)
              or re.search(r'set_title\(f?"([^"]{8,})"', source)
              or re.search(r'\btitle=f?"([^"]{8,})"', source))
-    if not found:
-        return None
-    text = re.sub(r"\{[^}]*\}", "...", found.group(1))
+    return _clean_title(found.group(1)) if found else None
+
+
+def _clean_title(title: str) -> str | None:
+    """A title with the run's values left out, or None if it only reads out values."""
+    text = re.sub(r"\{[^}]*\}", "...", title)
     if re.search(r"=\s*\.\.\.", text):          # a read-out of the run's values, not a title
         return None
     text = re.sub(r"^(?:\.\.\.[\s:,]*)+|(?:[\s:,]*\.\.\.)+$", "", text).strip()
