@@ -21,7 +21,7 @@ TEX_WORDS = set(r"""\frac \tfrac \dfrac \left \right \big \Big \bigg \Bigg \sum 
 \tr \diag \min \max \arg \lim \top \cdot \cdots \ldots \dots \quad \qquad \le \ge \leq \geq \ll \gg \in \notin \to
 \mapsto \rightarrow \leftarrow \Rightarrow \iff \implies \sim \approx \propto \mid \partial \nabla \infty \times
 \circ \odot \otimes \sqrt \mathbb \neq \equiv \lVert \rVert \lvert \rvert \Vert \vert \langle \rangle \lfloor
-\rfloor \ell \pm \perp \backslash \underbrace \overbrace \begin \end \tag \label \limits \displaystyle \dot \ddot
+\rfloor \pm \perp \backslash \underbrace \overbrace \begin \end \tag \label \limits \displaystyle \dot \ddot
 \pmatrix \bmatrix \hline \phantom \forall \exists \color \not \setminus \cup \cap \subset \emptyset \mathcal
 \mathbf \boldsymbol \hat \bar \tilde \mathrm \text \operatorname \textstyle \aligned""".split())
 # spacing and punctuation commands (\, \; \! \|) never match SYMBOL: it needs a letter after the backslash
