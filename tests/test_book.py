@@ -146,8 +146,10 @@ def test_the_site_links_chapters_captions_figures_and_flags_a_failed_chapter():
     assert figure_caption("plt.plot(x)") is None
     # a cell that draws two of the thesis's figures is captioned with both, not the first twice
     two = ('ax.set_title("true rewards")\nfig.suptitle(f"Fig. 5.24: rewards (seed {s})")\n'
-           'ax.set_title(f"Fig. 5.26a: plans, return {r:.1f}")')
-    assert figure_caption(two) == "Fig. 5.24: rewards (seed ...); Fig. 5.26a: plans, return"
+           'ax.set_title(f"Fig. 5.26a: plans and the trajectory, return {r:.1f}")\n'
+           'fig.suptitle(f"Fig. 5.26b: the rollout at every 4th step up to t = {t}")')
+    assert figure_caption(two) == ("Fig. 5.24: rewards (seed ...); Fig. 5.26a: plans and the trajectory; "
+                                   "Fig. 5.26b: the rollout at every 4th step")
     status = "FAILED: cell 12 ('run_episodes(agents, 8)'): KeyboardInterrupt: "
     assert build_status(status) == "failed at cell 12 (KeyboardInterrupt)" and build_status("ok") == "ok"
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A chapter"), nbformat.v4.new_code_cell("x")])

@@ -91,7 +91,7 @@ def _figure_title(source: str) -> str | None:
     """A cell's figure title as the cell writes it (``suptitle`` or ``set_title``, with the run's
     values left out), or None. A cell that draws several of the thesis's figures (titles that
     start with "Fig.") gets all their titles, joined by "; "."""
-    numbered = list(dict.fromkeys(t for t in (_clean_title(m) for m in re.findall(TITLE, source))
+    numbered = list(dict.fromkeys(t for t in (_clean_title(m, readout=True) for m in re.findall(TITLE, source))
                                   if t and t.startswith("Fig")))
     if len(numbered) > 1:
         return "; ".join(numbered)
@@ -101,12 +101,17 @@ def _figure_title(source: str) -> str | None:
     return _clean_title(found.group(1)) if found else None
 
 
-def _clean_title(title: str) -> str | None:
-    """A title with the run's values left out, or None if it only reads out values."""
+def _clean_title(title: str, readout: bool = False) -> str | None:
+    """A title with the run's values left out, or None if it only reads out values (unless
+    ``readout``: a numbered figure's title, whose closing read-out is cut with the words that
+    name it, e.g. "..., return {r}" or "up to t = {t}")."""
     text = re.sub(r"\{[^}]*\}", "...", title)
-    if re.search(r"=\s*\.\.\.", text):          # a read-out of the run's values, not a title
+    if re.search(r"=\s*\.\.\.", text) and not readout:   # a read-out of the run's values, not a title
         return None
+    closing = re.search(r"\.\.\.[\s:,]*$", text)
     text = re.sub(r"^(?:\.\.\.[\s:,]*)+|(?:[\s:,]*\.\.\.)+$", "", text).strip()
+    if readout and closing:
+        text = re.sub(r"(?:,\s*[\w ]{1,20}|\s+(?:up to\s+)?\w+\s*=)$", "", text).strip()
     return text if len(re.sub(r"[^A-Za-z]", "", text)) >= 6 else None
 
 
