@@ -384,3 +384,21 @@ def test_the_notation_page_lists_every_letter_of_the_chapters():
     # what counts as a symbol: letters, Greek and calligraphic letters, not TeX's words or code
     assert math_symbols(r"$\mathbf u = L \mathbf{v}$, $$\frac{a}{b}\, \mathcal{H}$$ `$HOME` $\text{III}_x$") == \
         {"u", "L", "v", "a", "b", "\\mathcal H", "x"}
+
+
+def test_a_busy_machine_gives_the_chapter_only_the_cores_left(tmp_path, monkeypatch):
+    from lgp_minimal.teaching import cpu_share
+    stat = tmp_path / "stat"
+    samples = iter(["cpu 100 0 100 800 0 0 0 0 0 0\n", "cpu 180 0 120 900 0 0 0 0 0 0\n"])
+    monkeypatch.setattr(cpu_share.time, "sleep", lambda s: stat.write_text(next(samples, stat.read_text())))
+    stat.write_text(next(samples))
+    monkeypatch.setattr(cpu_share.os, "cpu_count", lambda: 2)
+    busy = cpu_share.busy_cores(stat=stat)          # 100 of 200 jiffies busy on 2 cores
+    assert busy == pytest.approx(1.0)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert cpu_share.kernel_threads(2, busy) == 1
+    assert cpu_share.kernel_threads(2, 0.2) is None and cpu_share.kernel_threads(2, None) is None   # idle, unknown
+    assert cpu_share.kernel_threads(2, 3.5) == 1                                                    # never 0
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    assert cpu_share.kernel_threads(2, busy) is None                                                # the user's choice
+    assert cpu_share.busy_cores(stat=tmp_path / "missing") is None                                 # not Linux

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
+import torch
 from tqdm import tqdm
 
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
@@ -36,6 +37,7 @@ from ..progress import PROGRESS_ENV_VAR
 from ..provenance import machine
 from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
+from .cpu_share import busy_cores, kernel_threads
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
 from .site import build_site
@@ -52,6 +54,7 @@ class ChapterRun:
     title: str
     seconds: float
     error: str | None = None
+    threads: int | None = None          # the kernel's torch threads on a busy machine (None: torch's default)
 
 
 def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
@@ -110,6 +113,9 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
     env["IPYTHONDIR"] = str(_sharp_figures_profile(out_dir.parent / "ipython"))
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
+    threads = kernel_threads(torch.get_num_threads(), busy_cores())
+    if threads is not None:                         # a busy machine: only the cores left (cpu_share.py)
+        env["OMP_NUM_THREADS"] = str(threads)
     sockets = tempfile.TemporaryDirectory(prefix="lgp-kernel-")     # the kernel's Unix sockets
     km = ipc_kernel_manager(Path(sockets.name))
     client = NotebookClient(nb, km=km, timeout=timeout, kernel_name="python3",
@@ -143,7 +149,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     clean_progress_text(nb)
     out_dir.mkdir(parents=True, exist_ok=True)
     nbformat.write(nb, out_dir / path.name)
-    return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error)
+    return nb, ChapterRun(path.stem, title, time.perf_counter() - t0, error, threads)
 
 
 TRACE_PATTERNS = {          # what an executed page must not show a reader, and how to say it
@@ -257,7 +263,9 @@ def build_book(budget_name: str | None = None, only: list[str] | None = None,
                                           device)
                 runs.append(run)
                 status = "ok" if run.error is None else f"FAILED in {run.error}"
-                tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}")
+                busy = "" if run.threads is None else \
+                    f" ({run.threads} torch thread{'s' * (run.threads > 1)}: other processes kept the other cores busy)"
+                tqdm.write(f"  {path.stem:40s} {run.seconds:7.1f} s  {status}{busy}")
     except KeyboardInterrupt:
         if runs:
             update_chapter_times(runs, budget.name, device, build_dir / "chapter_times.json")
