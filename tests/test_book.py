@@ -396,9 +396,9 @@ def test_a_busy_machine_gives_the_chapter_only_the_cores_left(tmp_path, monkeypa
     busy = cpu_share.busy_cores(stat=stat)          # 100 of 200 jiffies busy on 2 cores
     assert busy == pytest.approx(1.0)
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    assert cpu_share.kernel_threads(2, busy) == 1
-    assert cpu_share.kernel_threads(2, 0.2) is None and cpu_share.kernel_threads(2, None) is None   # idle, unknown
-    assert cpu_share.kernel_threads(2, 3.5) == 1                                                    # never 0
-    monkeypatch.setenv("OMP_NUM_THREADS", "2")
-    assert cpu_share.kernel_threads(2, busy) is None                                                # the user's choice
+    assert cpu_share.kernel_threads(2, lambda: busy) == 1
+    assert cpu_share.kernel_threads(2, lambda: 0.2) is None and cpu_share.kernel_threads(2, lambda: None) is None
+    assert cpu_share.kernel_threads(2, lambda: 3.5) == 1                                            # never 0
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")                                                      # the user's choice:
+    assert cpu_share.kernel_threads(2, lambda: pytest.fail("measured")) is None                    # not even measured
     assert cpu_share.busy_cores(stat=tmp_path / "missing") is None                                 # not Linux

@@ -37,7 +37,7 @@ from ..progress import PROGRESS_ENV_VAR
 from ..provenance import machine
 from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
-from .cpu_share import busy_cores, kernel_threads
+from .cpu_share import kernel_threads
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
 from .site import build_site
@@ -113,7 +113,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
     env["IPYTHONDIR"] = str(_sharp_figures_profile(out_dir.parent / "ipython"))
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
-    threads = kernel_threads(torch.get_num_threads(), busy_cores())
+    threads = kernel_threads(torch.get_num_threads())
     if threads is not None:                         # a busy machine: only the cores left (cpu_share.py)
         env["OMP_NUM_THREADS"] = str(threads)
     sockets = tempfile.TemporaryDirectory(prefix="lgp-kernel-")     # the kernel's Unix sockets
