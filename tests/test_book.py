@@ -402,3 +402,11 @@ def test_a_busy_machine_gives_the_chapter_only_the_cores_left(tmp_path, monkeypa
     monkeypatch.setenv("OMP_NUM_THREADS", "2")                                                      # the user's choice:
     assert cpu_share.kernel_threads(2, lambda: pytest.fail("measured")) is None                    # not even measured
     assert cpu_share.busy_cores(stat=tmp_path / "missing") is None                                 # not Linux
+
+
+def test_each_chapter_keeps_the_time_it_was_built(tmp_path):
+    from lgp_minimal.teaching.book import ChapterRun, update_chapter_times
+    runs = [ChapterRun("01_a", "A", 1.0, finished="2026-12-21 10:00"), ChapterRun("02_b", "B", 2.0, finished="2026-12-21 10:05")]
+    times = update_chapter_times(runs, "ci", "cpu", tmp_path / "chapter_times.json")
+    assert [times[k]["built"] for k in ("01_a", "02_b")] == ["2026-12-21 10:00", "2026-12-21 10:05"]
+    assert times["01_a"]["machine"]

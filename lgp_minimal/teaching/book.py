@@ -24,7 +24,7 @@ import re
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
@@ -55,6 +55,7 @@ class ChapterRun:
     seconds: float
     error: str | None = None
     threads: int | None = None          # the kernel's torch threads on a busy machine (None: torch's default)
+    finished: str = field(default_factory=lambda: time.strftime("%Y-%m-%d %H:%M"))   # when it was built
 
 
 def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
@@ -227,7 +228,7 @@ def update_chapter_times(runs: list[ChapterRun], budget_name: str, device: str, 
     for r in runs:
         times[r.name] = {"seconds": round(r.seconds, 1), "budget": budget_name, "device": device,
                          "status": "ok" if r.error is None else f"FAILED: {r.error}",
-                         "built": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
+                         "built": r.finished, "machine": machine()}
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(json.dumps(dict(sorted(times.items())), indent=1) + "\n")
     return times
