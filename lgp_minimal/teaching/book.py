@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
-import torch
 from tqdm import tqdm
 
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
@@ -114,7 +113,7 @@ def execute_chapter(path: Path, budget_name: str, out_dir: Path, results_dir: Pa
     env[PROGRESS_ENV_VAR] = "text"                  # bars as text lines, not widgets (progress.py)
     env["IPYTHONDIR"] = str(_sharp_figures_profile(out_dir.parent / "ipython"))
     env.pop("MPLBACKEND", None)                     # inline figures in the pages
-    threads = kernel_threads(torch.get_num_threads())
+    threads = kernel_threads()
     if threads is not None:                         # a busy machine: only the cores left (cpu_share.py)
         env["OMP_NUM_THREADS"] = str(threads)
     sockets = tempfile.TemporaryDirectory(prefix="lgp-kernel-")     # the kernel's Unix sockets

@@ -39,14 +39,18 @@ def busy_cores(window_s: float = 1.0, stat: Path = STAT) -> float | None:
     return (os.cpu_count() or 1) * (after[0] - before[0]) / (after[1] - before[1])
 
 
-def kernel_threads(default: int, measure=busy_cores) -> int | None:
-    """The threads a chapter's kernel should get when torch would use ``default`` and ``measure()``
-    cores are kept busy by others: None (torch's default) where the user set ``OMP_NUM_THREADS``
-    (then nothing is measured), on an idle machine or an unknown load; else the cores left, at
-    least 1."""
+def kernel_threads(default: int | None = None, measure=busy_cores) -> int | None:
+    """The threads a chapter's kernel should get when torch would use ``default`` (None: this
+    process's ``torch.get_num_threads()``) and ``measure()`` cores are kept busy by others: None
+    (torch's default) where the user set ``OMP_NUM_THREADS`` (then nothing is measured), on an idle
+    machine or an unknown load; else the cores left, at least 1."""
     if os.environ.get("OMP_NUM_THREADS"):
         return None
     busy = measure()
     if busy is None or busy < BUSY_THRESHOLD:
         return None
+    if default is None:
+        import torch
+
+        default = torch.get_num_threads()
     return max(1, min(default, round(default - busy)))

@@ -16,7 +16,8 @@ NOTATION_PAGE = "02_notation.ipynb"
 MATH = re.compile(r"\$\$(.+?)\$\$|\$(.+?)\$", re.S)
 CODE = re.compile(r"```.*?```|`[^`]*`", re.S)              # code, whose $ are not mathematics
 TEXT = re.compile(r"\\(?:text|mathrm|operatorname|textstyle)\{[^}]*\}")
-SYMBOL = re.compile(r"\\(?:mathbf|boldsymbol|mathcal|hat|bar|tilde)\s*\{?\\?[A-Za-z]+\}?|\\[A-Za-z]+|[A-Za-z]")
+# a decorated letter (the decoration, the letter), or a TeX command or letter (its third group)
+SYMBOL = re.compile(r"\\(mathbf|boldsymbol|mathcal|hat|bar|tilde)\s*\{?(\\?[A-Za-z]+)\}?|(\\[A-Za-z]+|[A-Za-z])")
 TEX_WORDS = set(r"""\frac \tfrac \dfrac \left \right \big \Big \bigg \Bigg \sum \prod \int \log \exp \sin \cos \tan \det
 \tr \diag \min \max \arg \lim \top \cdot \cdots \ldots \dots \quad \qquad \le \ge \leq \geq \ll \gg \in \notin \to
 \mapsto \rightarrow \leftarrow \Rightarrow \iff \implies \sim \approx \propto \mid \partial \nabla \infty \times
@@ -33,11 +34,9 @@ def math_symbols(markdown: str) -> set[str]:
     found = set()
     for display, inline in MATH.findall(CODE.sub(" ", markdown)):
         body = TEXT.sub(" ", display or inline)
-        for token in SYMBOL.findall(body):
-            letter = re.sub(r"^\\(mathbf|boldsymbol|mathcal|hat|bar|tilde)\s*\{?(\\?[A-Za-z]+)\}?$", r"\1 \2", token)
-            kind, _, base = letter.partition(" ")
-            if base:          # a bold, barred or hatted letter is that letter; a calligraphic one is its own
-                letter = f"\\mathcal {base}" if kind == "mathcal" else base
+        for decoration, base, plain in SYMBOL.findall(body):
+            # a bold, barred or hatted letter is that letter; a calligraphic one is its own
+            letter = plain or (f"\\mathcal {base}" if decoration == "mathcal" else base)
             if letter not in TEX_WORDS:
                 found.add(letter)
     return found

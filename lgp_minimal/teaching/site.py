@@ -84,7 +84,8 @@ def banner(budget_name: str, device: str) -> str:
     return text
 
 
-TITLE = r'(?:suptitle\(|set_title\(|\btitle=)f?"([^"]{8,})"'
+TITLE_CALLS = (r"suptitle\(", r"set_title\(", r"\btitle=")     # where a cell names its figure, by precedence
+TITLE = rf'(?:{"|".join(TITLE_CALLS)})f?"([^"]{{8,}})"'
 
 
 def _figure_title(source: str) -> str | None:
@@ -95,9 +96,7 @@ def _figure_title(source: str) -> str | None:
                                   if t and t.startswith("Fig")))
     if len(numbered) > 1:
         return "; ".join(numbered)
-    found = (re.search(r'suptitle\(f?"([^"]{8,})"', source)
-             or re.search(r'set_title\(f?"([^"]{8,})"', source)
-             or re.search(r'\btitle=f?"([^"]{8,})"', source))
+    found = next((m for m in (re.search(call + r'f?"([^"]{8,})"', source) for call in TITLE_CALLS) if m), None)
     return _clean_title(found.group(1)) if found else None
 
 
