@@ -7,20 +7,24 @@ one run, median of --repeats actions each:
 - plain batched: every step through ``GP.predict`` (the posterior mean and variance with the
   solves and checks of the general path), as one would write it first;
 - fast float64: ``GPDynamics.predict_mean`` (cached scaled inputs and alpha; per output GP one
-  matmul, one exp and one matrix-vector product per step);
-- fast float32: the same in float32 (what the ``cpu`` chapters use).
+  matmul, one exp2 and one matrix-vector product per step);
+- fast float32, torch operations: the same in float32 (``fused=False``);
+- fast float32, one pass: the library's default in float32 (what the ``cpu`` chapters use): the
+  matmul, the exponential and the sum in one compiled loop (``gauss_transform``), which never
+  writes K_* to memory.
 
 With ``--candidates J`` above ``posterior.MEAN_BLOCK`` (1024), e.g. the thesis's J = 10000, the plain row
-is left out (it takes minutes per action) and the fast float32 row is timed twice: with K_* in
-blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once (``block=J``).
+is left out (it takes minutes per action) and the float32 torch operations are timed twice: with
+K_* in blocks of ``MEAN_BLOCK`` rows (the library's default) and formed at once (``block=J``).
 
 The limit of the exact planner on this CPU: one action evaluates I x H x E x J x N kernel
 exponentials (6 x 10^8 at the sizes above), so it takes at least that many exponentials' time.
-The benchmark times float32 ``torch.exp2`` (the kernel ``predict_mean`` uses; ``torch.exp`` beside
-it, which an MKL build of torch hands to MKL: more than twice as slow on AMD processors) on 10^6
-numbers in cache-sized blocks, prints that limit, and the fast float32 action's ratio to it.
+The benchmark times float32 ``torch.exp2`` (torch's vectorised kernel; ``torch.exp`` beside it,
+which an MKL build of torch hands to MKL: more than twice as slow on AMD processors) on 10^6
+numbers in cache-sized blocks, prints that limit, and the one-pass float32 action's ratio to it
+(and the torch operations' ratio, for comparison).
 
-Targets: the fast float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
+Targets: the one-pass float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
 episode of chapter 5.8 takes minutes, not hours), and at most 1.5 times the exponentials' limit.
 Chapters 4.7 and 5.8 print their times and assert nothing on them.
 
@@ -36,7 +40,7 @@ import gymnasium
 import torch
 
 import lgp_minimal.envs  # noqa: F401
-from lgp_minimal.posterior import MEAN_BLOCK
+from lgp_minimal.posterior import MEAN_BLOCK, ONE_PASS
 from lgp_minimal.control import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
@@ -45,7 +49,7 @@ from lgp_minimal.trained_models import machine
 from lgp_minimal.true_dynamics import observed_reward
 
 TARGET_S_PER_ACTION = 2.0              # fast float32 at J = 1000, H = 20, I = 10, N = 1000
-TARGET_LIMIT_RATIO = 1.5               # ... and within this factor of the exponentials' limit
+TARGET_LIMIT_RATIO = 1.5               # ... and within this factor of the exponentials' limit (one pass)
 
 
 def exponential_seconds(fn, repeats: int = 20) -> float:
@@ -76,13 +80,15 @@ class Plain:
 
 class Fast:
     """Mean propagation through ``GPDynamics.predict_mean`` (the planners' path, input checks
-    included) in ``dtype`` with K_* in blocks of ``block`` rows."""
+    included) in ``dtype``: in one pass (``fused`` None, float32) or with torch operations on K_*
+    in blocks of ``block`` rows (``fused=False``)."""
 
-    def __init__(self, model, dtype, block):
-        self.model, self.dtype, self.block = model, dtype, block
+    def __init__(self, model, dtype, block, fused=None):
+        self.model, self.dtype, self.block, self.fused = model, dtype, block, fused
 
     def predict_mean(self, states, actions, dtype=None):
-        return self.model.predict_mean(states, actions, dtype=self.dtype, block=self.block)
+        return self.model.predict_mean(states, actions, dtype=self.dtype, block=self.block,
+                                       fused=self.fused)
 
 
 def main():
@@ -111,12 +117,18 @@ def main():
     print(f"float32 exponentials of 10^6 numbers: torch.exp2 {1e3 * per_million['torch.exp2']:.2f} ms, "
           f"torch.exp {1e3 * per_million['torch.exp']:.2f} ms; one action needs {count:.1e} of them: "
           f"limit {limit:.3f} s per action")
-    rows = [("fast predict_mean float64", Fast(model, torch.float64, block)),
-            ("fast predict_mean float32", Fast(model, torch.float32, block))]
+    one_pass = "fast float32, one pass"
+    rows = [("fast float64", Fast(model, torch.float64, block)),
+            ("fast float32, torch operations", Fast(model, torch.float32, block, fused=False))]
     if J <= block:
         rows.insert(0, ("plain batched (GP.predict, float64)", Plain(model)))
     else:
-        rows.append(("fast predict_mean float32, K_* at once", Fast(model, torch.float32, J)))
+        rows.append(("fast float32, torch operations, K_* at once",
+                     Fast(model, torch.float32, J, fused=False)))
+    if ONE_PASS:
+        rows.append((one_pass, Fast(model, torch.float32, block)))
+    else:
+        print("numba is not installed: no one-pass row (pip install -r requirements.txt)")
     plans = {}
     for name, m in rows:
         times = []
@@ -127,14 +139,16 @@ def main():
             times.append(time.perf_counter() - t0)
         median = statistics.median(times)
         target = ""
-        if name == "fast predict_mean float32":
+        if "float32" in name:
             ratio = median / limit
-            target = (f"  {ratio:.2f} x the limit (target <= {TARGET_LIMIT_RATIO:g}: "
-                      f"{'met' if ratio <= TARGET_LIMIT_RATIO else 'NOT met'})")
+            target = f"  {ratio:.2f} x the limit"
+        if name == one_pass:
+            target += (f" (target <= {TARGET_LIMIT_RATIO:g}: "
+                       f"{'met' if ratio <= TARGET_LIMIT_RATIO else 'NOT met'})")
             if J == 1000:
                 target += (f"; target <= {TARGET_S_PER_ACTION:g} s: "
                            f"{'met' if median <= TARGET_S_PER_ACTION else 'NOT met'}")
-        print(f"{name:40s} {median:7.3f} s per action{target}")
+        print(f"{name:45s} {median:7.3f} s per action{target}")
     first = list(plans.values())
     print(f"max |first action| difference between the plans (same seed): "
           f"{max((p[0] - first[0][0]).abs().item() for p in first):.2e}")

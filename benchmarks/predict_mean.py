@@ -2,8 +2,9 @@
 
 N = 1000 evidence points, B = 1000 queries, D = 4 inputs (3 states + 1 action), E = 3 outputs,
 as in the Pendulum planner (Section 5.8). Prints the median over --repeats calls of
-``GPDynamics.predict_mean`` in float64 and float32, the full ``predict`` (mean and variance) for
-comparison, and the largest float32-vs-float64 difference.
+``GPDynamics.predict_mean`` in float64 and float32 (in one compiled pass, the default, and with
+torch operations, ``fused=False``), the full ``predict`` (mean and variance) for comparison, and
+the largest float32-vs-float64 difference of both float32 paths.
 
     python benchmarks/predict_mean.py [--repeats 50]
 """
@@ -44,10 +45,14 @@ def main():
     print(f"N={S.shape[0]} evidence points, B=1000 queries, D=4, E=3, "
           f"torch threads={torch.get_num_threads()}, median of {args.repeats}")
     ref = model.predict_mean(states, actions)
-    f32 = model.predict_mean(states, actions, dtype=torch.float32)
-    print(f"max |float32 - float64| of the mean: {(f32 - ref).abs().max().item():.2e}")
+    for fused in (None, False):
+        f32 = model.predict_mean(states, actions, dtype=torch.float32, fused=fused)
+        print(f"max |float32 - float64| of the mean ({'one pass' if fused is None else 'torch operations'}): "
+              f"{(f32 - ref).abs().max().item():.2e}")
     for name, fn in [("predict_mean float64", lambda: model.predict_mean(states, actions)),
-                     ("predict_mean float32", lambda: model.predict_mean(states, actions, dtype=torch.float32)),
+                     ("predict_mean float32, one pass", lambda: model.predict_mean(states, actions, dtype=torch.float32)),
+                     ("predict_mean float32, torch operations",
+                      lambda: model.predict_mean(states, actions, dtype=torch.float32, fused=False)),
                      ("predict (mean and variance) float64", lambda: model.predict(states, actions))]:
         with torch.no_grad():
             print(f"{name:40s} {median_ms(fn, args.repeats):8.2f} ms")

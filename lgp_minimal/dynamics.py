@@ -160,13 +160,13 @@ class GPDynamics(nn.Module):
         return self.require_gp().predict(self._inputs(states, actions), noise=True)
 
     def predict_mean(self, states, actions, dtype: torch.dtype | None = None,
-                     block: int = MEAN_BLOCK) -> torch.Tensor:
+                     block: int = MEAN_BLOCK, *, fused: bool | None = None) -> torch.Tensor:
         """The mean of p(s_{t+1} | s_t, a_t) only, for planning: (B, S) (fast, cached solves, no
-        gradients; use ``predict`` for a differentiable prediction). ``dtype``, ``block``: see
-        ``Posterior.predict_mean``."""
+        gradients; use ``predict`` for a differentiable prediction). ``dtype``, ``block``,
+        ``fused``: see ``Posterior.predict_mean``."""
         gp = self.require_gp()
         with torch.no_grad():
-            return gp.predict_mean(self._inputs(states, actions), dtype=dtype, block=block)
+            return gp.predict_mean(self._inputs(states, actions), dtype=dtype, block=block, fused=fused)
 
     def one_step_rmse(self, states, actions, next_states, per_dimension: bool = False):
         """Root mean squared error of the predicted mean over points and state dimensions (a

@@ -252,13 +252,18 @@ class GP(nn.Module):
         return self.posterior().predict(test_x, full_cov=full_cov, noise=noise, name="test_x")
 
     def predict_mean(self, test_x: torch.Tensor, dtype: torch.dtype | None = None,
-                     block: int = MEAN_BLOCK) -> torch.Tensor:
+                     block: int = MEAN_BLOCK, *, fused: bool | None = None) -> torch.Tensor:
         """Posterior mean only, Eq. (3.3.11), fast for large batches: (M, D) -> (M, E)
         (``Posterior.predict_mean``, which checks the input as ``predict`` does at the cost of
-        one sum). Without gradients only; with them it falls back to ``predict``."""
+        one sum; ``block`` and ``fused`` are its). Without gradients only; with them it falls
+        back to ``predict``."""
         if self._needs_graph() or (torch.is_tensor(test_x) and test_x.requires_grad):
+            if fused:
+                raise ValueError("fused=True computes without gradients: call predict_mean under "
+                                 "torch.no_grad(), or pass fused=None for a differentiable mean")
             return self.predict(test_x)[0]
-        return self.posterior().predict_mean(test_x, dtype=dtype, block=block, name="test_x")
+        return self.posterior().predict_mean(test_x, dtype=dtype, block=block, fused=fused,
+                                             name="test_x")
 
     def sample_posterior(self, test_x, n_samples: int, generator: torch.Generator | None = None,
                          noise: bool = False) -> torch.Tensor:

@@ -11,6 +11,7 @@ Thesis: Sections 3.3 (Eq. 3.3.11), 4.2, 4.6. Shapes: N training points, M test p
 """
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -28,6 +29,12 @@ from .mll import mll_forward
 # (benchmarks/cem_action.py --candidates 10000 times both).
 MEAN_BLOCK = 1024
 LOG2_E = 1.0 / math.log(2.0)          # exp(a) = 2^(a log2(e))
+# float32 means in one compiled pass (``gauss_transform``), where numba is installed, from this
+# many kernel values (M N) per call: below it a call takes well under a millisecond either way,
+# and the loop's first call in a process (numba's import and the load of its compiled code, about
+# a second) would not pay for itself in a short program
+ONE_PASS = importlib.util.find_spec("numba") is not None
+ONE_PASS_MIN = 65536
 
 
 
@@ -130,7 +137,8 @@ class Posterior:
         return torch.cholesky_inverse(self.L)
 
     def predict_mean(self, x_star: torch.Tensor, dtype: torch.dtype | None = None,
-                     block: int = MEAN_BLOCK, *, name: str = "x_star") -> torch.Tensor:
+                     block: int = MEAN_BLOCK, *, fused: bool | None = None,
+                     name: str = "x_star") -> torch.Tensor:
         """The mean of Eq. (3.3.11) only, fast for the planners' thousands of inputs, no
         gradients: x_star (M, D) -> (M, E), computed in ``dtype`` (default the GP's).
 
@@ -143,13 +151,28 @@ class Posterior:
         log2(e) (computed once), and ``torch.exp2`` runs torch's own vectorised kernel on every
         x86 CPU, where ``torch.exp`` of an MKL build calls MKL's, which is more than twice as slow
         on AMD processors (``benchmarks/cem_action.py`` times both). The product rounds the
-        exponent once more: a relative difference of a few float32 ulps times |log k|."""
+        exponent once more: a relative difference of a few float32 ulps times |log k|.
+
+        ``fused``: in float32 on the CPU the three operations run as one loop that never writes
+        the block to memory (``gauss_transform``; about twice as fast, the planners' path).
+        None (default) takes it wherever it can run and M N reaches ``ONE_PASS_MIN``, False
+        always the torch operations above, True insists on the loop (a ValueError where it cannot
+        run). ``block`` is for the torch operations only."""
         if not (isinstance(block, int) and block >= 1):
             raise ValueError(f"block must be a positive integer (rows of K_* per block), got {block!r}")
         dtype = dtype or self.train_x.dtype
+        one_pass = dtype == torch.float32 and self.train_x.device.type == "cpu" and ONE_PASS
+        if fused and not one_pass:
+            raise ValueError(f"fused=True needs float32 on the CPU with numba installed, here dtype "
+                             f"{dtype} on {self.train_x.device}: pass fused=None or False")
         x = checked_inputs(x_star, self.train_x, dtype, name=name)       # one pass over (M, D)
         train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
         with torch.no_grad():
+            if one_pass and (fused or (fused is None and len(x) * len(self.train_x) >= ONE_PASS_MIN)):
+                from .gauss_transform import gauss_transform    # imports numba: only when used
+                mean = gauss_transform(x, self.lengthscale.to(dtype), train_features,
+                                       alpha[..., 0])
+                return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
             query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)
             E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
             mean = query.new_empty(E, M)

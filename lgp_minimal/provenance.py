@@ -35,6 +35,22 @@ def machine() -> str:
             f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
 
 
+def float32_mean() -> str:
+    """How this installation computes float32 GP means (``Posterior.predict_mean``): "one pass"
+    (``gauss_transform``) or "torch operations" (numba missing). With ``machine()`` it decides
+    whether float32 planning repeats a record's episodes to the digit."""
+    from .posterior import ONE_PASS
+    return "one pass" if ONE_PASS else "torch operations"
+
+
+def same_arithmetic(data: dict) -> bool:
+    """Whether a record's episodes (a row's ``data``, with its "machine" and "float32_mean") ran
+    with this process's float32 arithmetic, so that rerunning one here repeats its numbers. Rows
+    without "float32_mean" were made before the one-pass mean, with the torch operations."""
+    return (data.get("machine") == machine()
+            and data.get("float32_mean", "torch operations") == float32_mean())
+
+
 def code_version() -> str:
     """The git commit of the library (with "+changes" if the tree differs from it), or its version."""
     from . import __version__

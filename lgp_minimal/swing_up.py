@@ -31,7 +31,7 @@ from .agents import LatentAgent, first_up, hold_angle, latent_agent, on_policy_a
 from .budget import Budget
 from .data import stack_frames
 from .latent_training import latent_multistep_errors
-from .provenance import machine
+from .provenance import float32_mean, machine
 from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe, refit_recipe
 from .results import cached_row
 from .store import artefact_key
@@ -122,7 +122,7 @@ def agent_row(agent: str, role: str, recipe, method: str, env, budget: Budget, d
                      "evidence": int(latent.model.require_gp().train_x.shape[0])}
         model, reward = latent.model, latent.reward
     runs = run_episodes(env, model, reward, budget, action_repeat=repeat)
-    data = {**summarise(runs), "machine": machine(), **extra}
+    data = {**summarise(runs), "machine": machine(), "float32_mean": float32_mean(), **extra}
     thesis_returns = thesis_returns or {}
     if latent is None:
         thesis, seed = (None if recipe is None else thesis_returns.get("physical")), None

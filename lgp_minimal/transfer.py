@@ -38,7 +38,7 @@ from .budget import Budget
 from .control import mpc_episode
 from .data import Rollouts, collect_rollouts
 from .dynamics import transitions
-from .provenance import machine
+from .provenance import float32_mean, machine
 from .recipes import PENDULUM, cem_config, joint_recipe, physical_gp_recipe
 from .results import cached_row
 from .store import artefact_key
@@ -128,7 +128,8 @@ def episode_data(run: dict) -> dict:
             "states": np.asarray(run["states"]).tolist(), "actions": np.asarray(run["actions"]).tolist(),
             "beliefs": np.asarray(run["beliefs"]).tolist(),
             "plans_shown": np.asarray(run["plans"])[::PLAN_STRIDE].tolist(),
-            "plan_time_median_s": float(np.median(run["plan_time_s"])), "machine": machine()}
+            "plan_time_median_s": float(np.median(run["plan_time_s"])), "machine": machine(),
+            "float32_mean": float32_mean()}
 
 
 def row(agent: str, change: str, variant: str, data: dict, budget: Budget) -> dict:

@@ -219,3 +219,16 @@ def test_transfer_updated_replaces_the_evidence_and_keeps_the_original(tmp_path)
     compute = lambda: calls.append(1) or {"quantity": "q", "value": 1.0}
     assert cached_row(tmp_path, "k", compute) == cached_row(tmp_path, "k", compute) and len(calls) == 1
     assert cached_row(None, "k", compute) and len(calls) == 2
+
+
+def test_a_record_repeats_here_only_with_this_machine_and_float32_mean(monkeypatch):
+    from lgp_minimal import posterior, provenance
+    here = provenance.machine()
+    assert provenance.same_arithmetic({"machine": here, "float32_mean": provenance.float32_mean()})
+    assert not provenance.same_arithmetic({"machine": here + " (another)", "float32_mean": provenance.float32_mean()})
+    # rows from before the one-pass mean ran the torch operations: they repeat only where numba is missing
+    monkeypatch.setattr(posterior, "ONE_PASS", True)
+    assert provenance.float32_mean() == "one pass"
+    assert not provenance.same_arithmetic({"machine": here})
+    monkeypatch.setattr(posterior, "ONE_PASS", False)
+    assert provenance.same_arithmetic({"machine": here})

@@ -216,6 +216,59 @@ def test_fast_mean_in_blocks_equals_the_posterior_mean():
     assert (as_float32 - ref).abs().max() < 1e-4
 
 
+def test_the_one_pass_exponential_is_within_three_ulps_of_float64():
+    from lgp_minimal import gauss_transform
+    s = np.concatenate([np.linspace(-126.0, 0.0, 200001), np.linspace(-0.5, 0.5, 10001),
+                        np.arange(-126, 1, dtype=np.float64)]).astype(np.float32)
+    exact = np.exp2(s.astype(np.float64))
+    relative = np.abs(gauss_transform.exp2_float32(s) / exact - 1.0)
+    assert relative.max() < 3 * 2.0 ** -24, relative.max() / 2.0 ** -24
+    # below float32's normal range the loop returns 2^-126 (an absolute error below 1.2e-38)
+    tiny = gauss_transform.exp2_float32(np.array([-127.5, -300.0, -np.inf], np.float32))
+    assert np.all(tiny == np.float32(2.0 ** -126))
+
+
+def test_the_one_pass_mean_equals_the_torch_operations_in_float32():
+    gp, _, _, _ = random_gp(5, N=300, D=4, E=3)
+    x_star = torch.randn(1500, 4, dtype=DT) * 1.5                 # more rows than one block
+    with torch.no_grad():
+        ref = gp.predict(x_star)[0]
+        one_pass = gp.predict_mean(x_star, dtype=torch.float32)
+        operations = gp.predict_mean(x_star, dtype=torch.float32, fused=False)
+        insisted = gp.predict_mean(x_star, dtype=torch.float32, fused=True)
+    assert one_pass.dtype == DT and one_pass.shape == ref.shape
+    scale = ref.abs().max()
+    assert (one_pass - ref).abs().max() < 1e-5 * scale
+    assert (one_pass - ref).abs().max() <= 2 * (operations - ref).abs().max() + 1e-6 * scale
+    assert torch.equal(one_pass, insisted)
+    # below ONE_PASS_MIN kernel values the default takes the torch operations (no numba to load)
+    from lgp_minimal.posterior import ONE_PASS_MIN
+    few = x_star[:ONE_PASS_MIN // 300 - 1]
+    with torch.no_grad():
+        assert torch.equal(gp.predict_mean(few, dtype=torch.float32),
+                           gp.predict_mean(few, dtype=torch.float32, fused=False))
+    # float64 has no one-pass loop, and the loop has no gradients: asking for either names the fix
+    with torch.no_grad(), pytest.raises(ValueError, match="fused=True needs float32"):
+        gp.predict_mean(x_star, fused=True)
+    with pytest.raises(ValueError, match="fused=True computes without gradients"):
+        gp.predict_mean(x_star, dtype=torch.float32, fused=True)
+
+
+def test_the_one_pass_mean_follows_torch_threads():
+    gp, _, _, _ = random_gp(6, N=200)
+    x_star = torch.randn(400, 3, dtype=DT)
+    threads = torch.get_num_threads()
+    try:
+        with torch.no_grad():
+            torch.set_num_threads(1)
+            one = gp.predict_mean(x_star, dtype=torch.float32)
+            torch.set_num_threads(max(2, threads))
+            several = gp.predict_mean(x_star, dtype=torch.float32)
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(one, several)      # rows are independent: the same numbers on any thread count
+
+
 def test_predict_is_differentiable_when_grad_is_enabled():
     gp, *_ = random_gp(0)
     mean, var = gp.predict(torch.randn(3, 3, dtype=DT))
