@@ -131,6 +131,7 @@ def main():
         print("numba is not installed: no one-pass row (pip install -r requirements.txt)")
     plans = {}
     for name, m in rows:
+        m.predict_mean(s0.expand(J, 3), torch.zeros(J, 1, dtype=torch.float64))   # caches, numba's load
         times = []
         for rep in range(args.repeats):
             t0 = time.perf_counter()
