@@ -287,11 +287,11 @@ def test_sigterm_stops_the_book_without_publishing_the_interrupted_chapter(tmp_p
                              "--build-dir", str(tmp_path)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     lines = []
-    for line in proc.stdout:                       # wait until the build runs, then a kernel is busy
+    for line in proc.stdout:            # wait until the chapter's cells run (a kernel is busy) ...
         lines.append(line)
-        if line.startswith("Building"):
+        if line.startswith("03_3_gaussian_processes:"):
             break
-    time.sleep(6)
+    time.sleep(2)                       # ... but stop well before it ends (about 6 s on an idle machine)
     proc.send_signal(signal.SIGTERM)
     out = "".join(lines) + proc.stdout.read()
     assert proc.wait(timeout=120) == 130, out
