@@ -147,9 +147,7 @@ def gauss_transform(x: torch.Tensor, lengthscale: torch.Tensor, train: torch.Ten
                          f"{tuple(lengthscale.shape)} (E, D), train {tuple(train.shape)} (E, D + 2, N), "
                          f"alpha {tuple(alpha.shape)} (E, N)")
     out = torch.empty(E, M)
-    with torch.no_grad():
-        arrays = [t.detach().contiguous().numpy() for t in
-                  (x, lengthscale.reciprocal(), train, alpha)]
+    arrays = [t.detach().contiguous().numpy() for t in (x, lengthscale.detach().reciprocal(), train, alpha)]
     threads = min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
     if threads > 1:
         numba.set_num_threads(threads)

@@ -166,33 +166,34 @@ class Posterior:
             raise ValueError(f"fused=True needs float32 on the CPU with numba installed, here dtype "
                              f"{dtype} on {self.train_x.device}: pass fused=None or False")
         x = checked_inputs(x_star, self.train_x, dtype, name=name)       # one pass over (M, D)
-        train_features, alpha = self._mean_terms(dtype)               # (E, D + 2, N), (E, N, 1)
+        train_features, alpha, lengthscale = self._mean_terms(dtype)    # (E, D + 2, N), (E, N), (E, D)
         with torch.no_grad():
             if one_pass and (fused or (fused is None and len(x) * len(self.train_x) >= ONE_PASS_MIN)):
                 from .gauss_transform import gauss_transform    # imports numba: only when used
-                mean = gauss_transform(x, self.lengthscale.to(dtype), train_features,
-                                       alpha[..., 0])
-                return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
-            query = log_rbf_features(x, self.lengthscale.to(dtype))            # (E, M, D + 2)
-            E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
-            mean = query.new_empty(E, M)
-            buffer = query.new_empty(min(M, block), N)                         # K_* of one GP, one block
-            for i in range(0, M, block):
-                K = buffer[:min(block, M - i)]
-                for e in range(E):     # one GP at a time: one matmul, exp and matrix-vector product
-                    torch.mm(query[e, i:i + block], train_features[e], out=K).exp2_()
-                    torch.mv(K, alpha[e, :, 0], out=mean[e, i:i + block])
+                mean = gauss_transform(x, lengthscale, train_features, alpha)
+            else:
+                query = log_rbf_features(x, lengthscale)                       # (E, M, D + 2)
+                E, M, N = query.shape[0], query.shape[1], train_features.shape[-1]
+                mean = query.new_empty(E, M)
+                buffer = query.new_empty(min(M, block), N)                     # K_* of one GP, one block
+                for i in range(0, M, block):
+                    K = buffer[:min(block, M - i)]
+                    for e in range(E):  # one GP at a time: one matmul, exp and matrix-vector product
+                        torch.mm(query[e, i:i + block], train_features[e], out=K).exp2_()
+                        torch.mv(K, alpha[e], out=mean[e, i:i + block])
             return (self.prior_mean(x) + mean.mT).to(self.train_x.dtype)
 
     def _mean_terms(self, dtype: torch.dtype):
-        """The training side of ``predict_mean`` in ``dtype``, computed once per dtype: the
-        training features times log2(e), so that their products with the query's are log2 k."""
+        """What ``predict_mean`` reads of the training side in ``dtype``, computed once per dtype:
+        the training features times log2(e) (so that their products with the query's are log2 k),
+        alpha and the lengthscales."""
         cache = self.__dict__.setdefault("_mean_terms_by_dtype", {})
         if dtype not in cache:
             with torch.no_grad():
                 features = LOG2_E * log_rbf_features(self.train_x, self.lengthscale, self.outputscale)
                 cache[dtype] = (features.to(dtype).mT.contiguous(),            # (E, D + 2, N)
-                                self.alpha.to(dtype).unsqueeze(-1))            # (E, N, 1)
+                                self.alpha.to(dtype).contiguous(),             # (E, N)
+                                self.lengthscale.detach().to(dtype))           # (E, D)
         return cache[dtype]
 
     @cached_property
