@@ -11,16 +11,18 @@ I x H x E x J x N = 6 x 10^8 pairs (Section 5.8's planner), so its cost is the p
 In torch operations it takes three passes over an M x N block: a matmul of only D + 2 features,
 ``exp2`` and a matrix-vector product, each about as costly as the exponentials alone
 (``Posterior.predict_mean(..., fused=False)``). :func:`gauss_transform` does it in one compiled
-loop (numba): per row i it forms the N exponents in a buffer that stays in the first-level cache,
-takes 2^s of each with the polynomial below and sums alpha_n 2^s, so the M x N block is never
-written to memory. ``benchmarks/cem_action.py`` times both against the exponentials alone.
+loop (numba): per row i and training point n it forms the exponent s = a_ei . b_en in a register
+(the loop is compiled once per input size D, so the sum over the D + 2 features is unrolled),
+takes 2^s with the polynomial below and adds alpha_en 2^s to the row's sum. Neither the M x N
+block nor a row of exponents is ever written to memory; what the loop reads per element is the
+D + 2 training features and alpha_en, from the cache. ``benchmarks/cem_action.py`` times both against the exponentials alone.
 
 2^s in float32, for s = log2 k (a multiply-add loop the compiler vectorises, where a call of the C
 library's ``exp2f`` per number would not be):
 
 - clamp s to [-126, 127], float32's normal exponents: below -126 the value 2^-126 = 1.2e-38
   stands for a smaller one, an absolute error below 1.2e-38 per term;
-- split s = n + f with n = round(s), |f| <= 1/2;
+- split s = n + f with n = round(s) (to nearest, one instruction), |f| <= 1/2;
 - 2^n is the float whose IEEE bits are (n + 127) << 23 (:func:`_pow2`);
 - 2^f by its degree-6 Chebyshev interpolant on [-1/2, 1/2]. The interpolation error of a smooth
   g on [-1/2, 1/2] is at most max|g^(7)| (1/2)^7 / (7! 2^6) (the Chebyshev nodes' bound scaled to
@@ -71,7 +73,7 @@ def _pow2(typingctx, n):
 def _exp2(s):
     """2^s of a float32 s (the module's docstring derives it)."""
     s = min(max(s, LOWEST), HIGHEST)
-    n = np.floor(s + HALF)
+    n = np.rint(s)                                   # one rounding instruction
     f = s - n
     p = C6 * f + C5
     p = p * f + C4
@@ -83,45 +85,43 @@ def _exp2(s):
 
 
 @numba.njit(fastmath=True, inline="always", cache=True)
-def _row_sum(x, inverse_lengthscale, train, alpha, e, i):
+def _row_sum(x, inverse_lengthscale, train, alpha, e, i, D):
     """sum_n alpha[e, n] 2^(a_ei . train[e, :, n]) for one row, where a_ei = [z, 1, -|z|^2 / 2]
     with z = x_i / l_e is the query's side of ``kernels.log_rbf_features``, formed here per row
-    instead of as an (E, M, D + 2) tensor."""
-    D, N = x.shape[1], alpha.shape[1]
-    t = train[e]
-    exponent = np.empty(N, np.float32)               # one row of log2 K_*: stays in cache
-    z = x[i, 0] * inverse_lengthscale[e, 0]
-    half_square = HALF * z * z
-    for n in range(N):
-        exponent[n] = z * t[0, n] + t[D, n]
-    for d in range(1, D):
+    instead of as an (E, M, D + 2) tensor. ``D`` is a compile-time constant (the length of the
+    drivers' ``dims`` tuple), so the compiler unrolls the sum over d and each exponent stays in a
+    register: the N exponents are never written to memory."""
+    t, a = train[e], alpha[e]
+    half_square = ZERO
+    for d in range(D):
         z = x[i, d] * inverse_lengthscale[e, d]
         half_square += HALF * z * z
-        for n in range(N):
-            exponent[n] += z * t[d, n]
     total = ZERO
-    a = alpha[e]
-    for n in range(N):
-        total += a[n] * _exp2(exponent[n] - half_square * t[D + 1, n])
+    for n in range(a.shape[0]):
+        s = (x[i, 0] * inverse_lengthscale[e, 0]) * t[0, n] + t[D, n]
+        for d in range(1, D):                        # unrolled: D is known when compiling
+            s += (x[i, d] * inverse_lengthscale[e, d]) * t[d, n]
+        total += a[n] * _exp2(s - half_square * t[D + 1, n])
     return total
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _kernel_sums_parallel(x, inverse_lengthscale, train, alpha, out):
-    """out[e, i] = ``_row_sum`` of every row, the rows on numba's threads."""
+def _kernel_sums_parallel(x, inverse_lengthscale, train, alpha, out, dims):
+    """out[e, i] = ``_row_sum`` of every row, the rows on numba's threads; ``dims`` is a tuple of
+    D zeros, whose length numba compiles into the loop (one compiled loop per input size D)."""
     M, E = x.shape[0], alpha.shape[0]
     for r in numba.prange(E * M):
-        out[r // M, r % M] = _row_sum(x, inverse_lengthscale, train, alpha, r // M, r % M)
+        out[r // M, r % M] = _row_sum(x, inverse_lengthscale, train, alpha, r // M, r % M, len(dims))
 
 
 @numba.njit(fastmath=True, cache=True)
-def _kernel_sums_serial(x, inverse_lengthscale, train, alpha, out):
+def _kernel_sums_serial(x, inverse_lengthscale, train, alpha, out, dims):
     """The same on this thread alone, without numba's thread pool: its OpenMP threads, once
     started, wait spinning beside torch's and other processes' threads (two test processes of
     one torch thread each on two cores ran four times slower with them)."""
     M, E = x.shape[0], alpha.shape[0]
     for r in range(E * M):
-        out[r // M, r % M] = _row_sum(x, inverse_lengthscale, train, alpha, r // M, r % M)
+        out[r // M, r % M] = _row_sum(x, inverse_lengthscale, train, alpha, r // M, r % M, len(dims))
 
 
 @numba.njit(fastmath=True, cache=True)
@@ -151,9 +151,9 @@ def gauss_transform(x: torch.Tensor, lengthscale: torch.Tensor, train: torch.Ten
     threads = min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
     if threads > 1:
         numba.set_num_threads(threads)
-        _kernel_sums_parallel(*arrays, out.numpy())
+        _kernel_sums_parallel(*arrays, out.numpy(), (0,) * D)
     else:
-        _kernel_sums_serial(*arrays, out.numpy())
+        _kernel_sums_serial(*arrays, out.numpy(), (0,) * D)
     return out
 
 

@@ -35,6 +35,10 @@ LOG2_E = 1.0 / math.log(2.0)          # exp(a) = 2^(a log2(e))
 # a second) would not pay for itself in a short program
 ONE_PASS = importlib.util.find_spec("numba") is not None
 ONE_PASS_MIN = 65536
+# the name of the loop's float32 arithmetic, which records carry (``provenance.float32_mean``): a
+# new name whenever a change of ``gauss_transform`` changes its rounding ("one pass" was the first
+# loop, which kept each row's exponents in a buffer)
+ONE_PASS_ARITHMETIC = "one pass, exponents in registers"
 
 
 

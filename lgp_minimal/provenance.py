@@ -36,11 +36,12 @@ def machine() -> str:
 
 
 def float32_mean() -> str:
-    """How this installation computes float32 GP means (``Posterior.predict_mean``): "one pass"
-    (``gauss_transform``) or "torch operations" (numba missing). With ``machine()`` it decides
-    whether float32 planning repeats a record's episodes to the digit."""
-    from .posterior import ONE_PASS
-    return "one pass" if ONE_PASS else "torch operations"
+    """How this installation computes float32 GP means (``Posterior.predict_mean``): the one-pass
+    loop's name (``posterior.ONE_PASS_ARITHMETIC``, ``gauss_transform``) or "torch operations"
+    (numba missing). With ``machine()`` it decides whether float32 planning repeats a record's
+    episodes to the digit."""
+    from .posterior import ONE_PASS, ONE_PASS_ARITHMETIC
+    return ONE_PASS_ARITHMETIC if ONE_PASS else "torch operations"
 
 
 def same_arithmetic(data: dict) -> bool:

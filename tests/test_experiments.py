@@ -228,7 +228,9 @@ def test_a_record_repeats_here_only_with_this_machine_and_float32_mean(monkeypat
     assert not provenance.same_arithmetic({"machine": here + " (another)", "float32_mean": provenance.float32_mean()})
     # rows from before the one-pass mean ran the torch operations: they repeat only where numba is missing
     monkeypatch.setattr(posterior, "ONE_PASS", True)
-    assert provenance.float32_mean() == "one pass"
+    assert provenance.float32_mean() == posterior.ONE_PASS_ARITHMETIC
     assert not provenance.same_arithmetic({"machine": here})
+    # and rows of the first one-pass loop (another rounding) repeat with neither
+    assert not provenance.same_arithmetic({"machine": here, "float32_mean": "one pass"})
     monkeypatch.setattr(posterior, "ONE_PASS", False)
     assert provenance.same_arithmetic({"machine": here})
