@@ -22,7 +22,9 @@ exponentials (6 x 10^8 at the sizes above), so it takes at least that many expon
 The benchmark times float32 ``torch.exp2`` (torch's vectorised kernel; ``torch.exp`` beside it,
 which an MKL build of torch hands to MKL: more than twice as slow on AMD processors) on 10^6
 numbers in cache-sized blocks, prints that limit, and the one-pass float32 action's ratio to it
-(and the torch operations' ratio, for comparison).
+(and the torch operations' ratio, for comparison). The speed of a shared machine drifts between
+seconds, so each float32 action is compared with the limit timed just before it (that many
+exponentials, about as long as the action): the ratio printed is the median of these ratios.
 
 Targets: the one-pass float32 planner at J = 1000 takes at most 2 s per action (so a 100-step MPC
 episode of chapter 5.8 takes minutes, not hours), and at most 1.5 times the exponentials' limit.
@@ -109,8 +111,9 @@ def main():
     print(f"{machine()}; BLAS {blas}; CPU capability {torch.backends.cpu.get_cpu_capability()}")
     print(f"N={N}, J={J}, H=20, I=10, K=100, torch threads {torch.get_num_threads()}, median of "
           f"{args.repeats} actions")
+    per_million_exp2 = lambda b, out: torch.exp2(b, out=out)
     per_million = {name: exponential_seconds(fn) for name, fn in
-                   (("torch.exp2", lambda b, out: torch.exp2(b, out=out)),
+                   (("torch.exp2", per_million_exp2),
                     ("torch.exp", lambda b, out: torch.exp(b, out=out)))}
     count = config.iterations * config.horizon * E * J * N
     limit = count / 1e6 * per_million["torch.exp2"]
@@ -130,19 +133,25 @@ def main():
     else:
         print("numba is not installed: no one-pass row (pip install -r requirements.txt)")
     plans = {}
+    exponentials = lambda: count / 1e6 * exponential_seconds(per_million_exp2, repeats=round(count / 1e6))
     for name, m in rows:
         m.predict_mean(s0.expand(J, 3), torch.zeros(J, 1, dtype=torch.float64))   # caches, numba's load
-        times = []
+        times, ratios = [], []
         for rep in range(args.repeats):
+            # the float32 rows time the limit again just before each action: this machine's speed
+            # drifts between seconds, and each action is compared with what the CPU did beside it
+            limit_now = exponentials() if "float32" in name else None
             t0 = time.perf_counter()
             plans[name] = cem(lambda a: planned_return(m, reward, s0, a), config, 1, (-2.0, 2.0),
                               seed=rep)
             times.append(time.perf_counter() - t0)
+            if limit_now is not None:
+                ratios.append(times[-1] / limit_now)
         median = statistics.median(times)
         target = ""
-        if "float32" in name:
-            ratio = median / limit
-            target = f"  {ratio:.2f} x the limit"
+        if ratios:
+            ratio = statistics.median(ratios)
+            target = f"  {ratio:.2f} x the limit (median of the ratios to the limit timed beside each)"
         if name == one_pass:
             target += (f" (target <= {TARGET_LIMIT_RATIO:g}: "
                        f"{'met' if ratio <= TARGET_LIMIT_RATIO else 'NOT met'})")

@@ -15,7 +15,8 @@ loop (numba): per row i and training point n it forms the exponent s = a_ei . b_
 (the loop is compiled once per input size D, so the sum over the D + 2 features is unrolled),
 takes 2^s with the polynomial below and adds alpha_en 2^s to the row's sum. Neither the M x N
 block nor a row of exponents is ever written to memory; what the loop reads per element is the
-D + 2 training features and alpha_en, from the cache. ``benchmarks/cem_action.py`` times both against the exponentials alone.
+D + 2 training features and alpha_en, from the cache. ``benchmarks/cem_action.py`` times both
+against the exponentials alone.
 
 2^s in float32, for s = log2 k (a multiply-add loop the compiler vectorises, where a call of the C
 library's ``exp2f`` per number would not be):
