@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from sklearn.preprocessing import StandardScaler
-from sklearn.svm import SVR
 
 from .propagation import mean_propagation
 
@@ -80,6 +78,9 @@ def svr_regression_error(train_latents, train_states, test_latents, test_states,
     if max_train is not None and len(Z) > max_train:
         keep = np.random.default_rng(seed).choice(len(Z), max_train, replace=False)
         Z, S = Z[keep], S[keep]
+    from sklearn.preprocessing import StandardScaler   # here: scikit-learn takes a second to import,
+    from sklearn.svm import SVR                        # which every chapter would pay otherwise
+
     scaler = StandardScaler().fit(Z)
     Z, Zt = scaler.transform(Z), scaler.transform(Zt)
     pred = np.stack([SVR(kernel="rbf").fit(Z, S[:, d]).predict(Zt) for d in range(S.shape[1])], 1)

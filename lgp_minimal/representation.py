@@ -11,8 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from sklearn.neighbors import KNeighborsRegressor
-from sklearn.preprocessing import StandardScaler
 
 from .autoencoders import Autoencoder, encode, reconstruct
 from .data import Rollouts, collect_rollouts
@@ -107,6 +105,9 @@ def latent_contents(z_train, z_test, data: RepresentationData, reconstructions=N
     Section 5.7, seed 1, at ``cpu``: relative RMSE 0.81 by SVR, 0.21 by nearest neighbours, its
     velocity 0.07 by SVR).
     """
+    from sklearn.neighbors import KNeighborsRegressor   # imported here, as in ``metrics``
+    from sklearn.preprocessing import StandardScaler
+
     s_train, s_test = data.states("train"), data.states("test")
     rmse = svr_regression_error(z_train, s_train, z_test, s_test, per_dimension=True)
     scaler = StandardScaler().fit(np.asarray(z_train, np.float64))
