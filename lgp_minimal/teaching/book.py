@@ -42,8 +42,9 @@ from .kernels import ipc_kernel_manager, shut_down
 from .site import build_site
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-# each chapter's build time in the reference build of the book (``make book`` at the cpu budget on a
-# 2-core laptop CPU), shown in the introduction's reading order until the reader builds the book
+# each chapter's build time in the reference build of the book (``make book`` at the cpu budget from
+# a fresh clone; each entry names its machine), shown in the introduction's reading order until the
+# reader builds the book
 REFERENCE_TIMES = REPO_ROOT / "docs" / "chapter_times_cpu.json"
 
 
@@ -62,11 +63,13 @@ def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
     if there is one, else from the reference build; and which of the two it is."""
     local = Path(build_dir or REPO_ROOT / "build") / "chapter_times.json"
     for path, origin in ((local, "your latest build of the book"),
-                         (REFERENCE_TIMES, "the reference build: `make book` at the cpu budget on a 2-core laptop CPU, from an empty data cache")):
+                         (REFERENCE_TIMES, "the reference build: `make book` at the cpu budget from a fresh "
+                                           "clone and an empty data cache, on {machine}")):
         if path.exists():
             times = json.loads(path.read_text())
             if times:
-                return times, origin
+                machines = sorted({t.get("machine", "a 2-core laptop CPU") for t in times.values()})
+                return times, origin.format(machine=" and ".join(machines))
     return {}, ""
 
 
