@@ -136,7 +136,7 @@ def main():
     exponentials = lambda: count / 1e6 * exponential_seconds(per_million_exp2, repeats=round(count / 1e6))
     for name, m in rows:
         m.predict_mean(s0.expand(J, 3), torch.zeros(J, 1, dtype=torch.float64))   # caches, numba's load
-        times, ratios = [], []
+        times, ratios, limits = [], [], []
         for rep in range(args.repeats):
             # the float32 rows time the limit again just before each action: this machine's speed
             # drifts between seconds, and each action is compared with what the CPU did beside it
@@ -147,11 +147,13 @@ def main():
             times.append(time.perf_counter() - t0)
             if limit_now is not None:
                 ratios.append(times[-1] / limit_now)
+                limits.append(limit_now)
         median = statistics.median(times)
         target = ""
         if ratios:
             ratio = statistics.median(ratios)
-            target = f"  {ratio:.2f} x the limit (median of the ratios to the limit timed beside each)"
+            target = (f"  {ratio:.2f} x the limit (median of the ratios to the limit timed beside each "
+                      f"action; that limit's median {statistics.median(limits):.3f} s)")
         if name == one_pass:
             target += (f" (target <= {TARGET_LIMIT_RATIO:g}: "
                        f"{'met' if ratio <= TARGET_LIMIT_RATIO else 'NOT met'})")
