@@ -254,6 +254,21 @@ def test_the_one_pass_mean_equals_the_torch_operations_in_float32():
         gp.predict_mean(x_star, dtype=torch.float32, fused=True)
 
 
+@pytest.mark.parametrize("D", [1, 6])
+def test_the_one_pass_loop_compiled_for_each_input_size_is_the_mean(D):
+    # the loop is compiled once per D with the sum over the D features unrolled: a one-input GP
+    # (no terms after the first) and a CartPole-sized one (5 states, 1 action)
+    gp, _, _, _ = random_gp(7, N=300, D=D, E=2)
+    x_star = torch.randn(400, D, dtype=DT)
+    with torch.no_grad():
+        ref = gp.predict(x_star)[0]
+        one_pass = gp.predict_mean(x_star, dtype=torch.float32, fused=True)
+        operations = gp.predict_mean(x_star, dtype=torch.float32, fused=False)
+    # float32's error grows with |alpha| (300 points on a line are ill-conditioned): the same
+    # bound as the torch operations'
+    assert (one_pass - ref).abs().max() <= 2 * (operations - ref).abs().max() + 1e-6 * ref.abs().max()
+
+
 def test_the_one_pass_mean_follows_torch_threads():
     gp, _, _, _ = random_gp(6, N=200)
     x_star = torch.randn(400, 3, dtype=DT)
