@@ -68,7 +68,9 @@ def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
         if path.exists():
             times = json.loads(path.read_text())
             if times:
-                machines = sorted({t.get("machine", "a 2-core laptop CPU") for t in times.values()})
+                # the machine without its thread count, which a busy machine's chapters vary
+                machines = sorted({re.sub(r", \d+ torch threads", "", t.get("machine", "a 2-core laptop CPU"))
+                                   for t in times.values()})
                 return times, origin.format(machine=" and ".join(machines))
     return {}, ""
 
