@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import subprocess
 from pathlib import Path
 
@@ -33,6 +34,12 @@ def machine() -> str:
     tables): the processor, its cores and torch's threads."""
     return (f"{cpu_model()}, {platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
             f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
+
+
+def without_threads(machine_text: str) -> str:
+    """A ``machine()`` string without its torch thread count (one machine, whichever share of its
+    cores a process had)."""
+    return re.sub(r", \d+ torch threads", "", machine_text)
 
 
 def float32_mean() -> str:

@@ -221,6 +221,14 @@ def test_transfer_updated_replaces_the_evidence_and_keeps_the_original(tmp_path)
     assert cached_row(None, "k", compute) and len(calls) == 2
 
 
+def test_the_machine_without_threads_is_the_same_for_any_share_of_the_cores():
+    from lgp_minimal import provenance
+    here = provenance.machine()
+    assert "torch threads" in here and "torch threads" not in provenance.without_threads(here)
+    assert provenance.without_threads(here.replace(" 1 torch threads", " 2 torch threads")) == \
+        provenance.without_threads(here) and provenance.cpu_model() in provenance.without_threads(here)
+
+
 def test_a_record_repeats_here_only_with_this_machine_and_float32_mean(monkeypatch):
     from lgp_minimal import posterior, provenance
     here = provenance.machine()

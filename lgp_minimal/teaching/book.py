@@ -33,7 +33,7 @@ from tqdm import tqdm
 from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
 from ..files import ensure_writable
 from ..progress import PROGRESS_ENV_VAR
-from ..provenance import machine
+from ..provenance import machine, without_threads
 from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
 from .cpu_share import kernel_threads
@@ -68,8 +68,7 @@ def load_chapter_times(build_dir: Path | None = None) -> tuple[dict, str]:
         if path.exists():
             times = json.loads(path.read_text())
             if times:
-                # the machine without its thread count, which a busy machine's chapters vary
-                machines = sorted({re.sub(r", \d+ torch threads", "", t.get("machine", "a 2-core laptop CPU"))
+                machines = sorted({without_threads(t.get("machine", "a 2-core laptop CPU"))
                                    for t in times.values()})
                 return times, origin.format(machine=" and ".join(machines))
     return {}, ""
