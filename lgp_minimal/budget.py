@@ -90,7 +90,7 @@ BUDGETS: dict[str, Budget] = {
         nn_regression_epochs=60, nn_ae_rollouts=6, nn_ae_epochs=2,
         train_rollouts=8, val_rollouts=4, test_rollouts=4, rollout_length=30,
         dynamics_rollouts=10, dynamics_length=75, dynamics_iterations=20,
-        ae_epochs=2, ae_batch_size=16, ae_width=4, ae_seeds=(0,), ae_motion_epochs=2,
+        ae_epochs=1, ae_batch_size=16, ae_width=4, ae_seeds=(0,), ae_motion_epochs=1,
         joint_sequences=8, joint_transitions=30, joint_epochs=2, gp_evidence=200,
         joint_batch_size=64, joint_seeds=(0,),
         cem_horizon=10, cem_iterations=3, cem_candidates=100, cem_elites=10, control_steps=10,
