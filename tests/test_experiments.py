@@ -225,8 +225,10 @@ def test_the_machine_without_threads_is_the_same_for_any_share_of_the_cores():
     from lgp_minimal import provenance
     here = provenance.machine()
     assert "torch threads" in here and "torch threads" not in provenance.without_threads(here)
-    assert provenance.without_threads(here.replace(" 1 torch threads", " 2 torch threads")) == \
-        provenance.without_threads(here) and provenance.cpu_model() in provenance.without_threads(here)
+    import re
+    other_share = re.sub(r"\d+ torch threads", "7 torch threads", here)     # a count no test process has
+    assert other_share != here and provenance.without_threads(other_share) == provenance.without_threads(here)
+    assert provenance.cpu_model() in provenance.without_threads(here)
 
 
 def test_a_record_repeats_here_only_with_this_machine_and_float32_mean(monkeypatch):
