@@ -221,8 +221,11 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
         if not all_finite(belief):
             raise ValueError(f"the belief at step {t} ({type(model).__name__}.belief) is NaN or "
                              "inf; the model cannot plan from it")
+        warm = None
+        if config.warm_start and t > 0:              # the last plan shifted by one step
+            warm = torch.cat([plan[1:], plan[-1:]], 0)
         plan = cem(lambda a: propagation.returns(model, reward, belief, a), config, A, (low, high),
-                   seed=seed * 100003 + t)
+                   seed=seed * 100003 + t, initial_mean=warm)
         with torch.no_grad():
             predicted = mean_propagation(model, belief[None], plan[None])[0]
         action = plan[0].numpy().astype(np.float32)

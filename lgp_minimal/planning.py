@@ -16,6 +16,7 @@ Thesis: Sections 4.7.2, 4.7.3, Algorithm 1; Deisenroth and Rasmussen (2011) for 
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from dataclasses import dataclass
 from typing import Callable
@@ -28,12 +29,20 @@ from .linalg import all_finite, check_covariance
 @dataclass(frozen=True)
 class CEMConfig:
     """The sizes of Algorithm 1 (Section 4.7.3). Section 5.8 plans with H = 20, I = 10,
-    J = 10000, K = 100 (the ``full`` budget); ``recipes.cem_config`` gives a budget's."""
+    J = 10000, K = 100 (the ``full`` budget); ``recipes.cem_config`` gives a budget's.
+
+    Two options beyond the thesis, off by default (Algorithm 1 starts every plan at N(0, I)):
+    ``initial_std``: the standard deviation of f_0 (None: 1, the thesis's; a system whose actions
+    span more than +-1 may want its bound); ``warm_start``: ``control.mpc_episode`` starts each
+    step's f_0 at the previous step's plan shifted by one step (its last action repeated), as
+    PETS and most MPC planners do, so the iterations refine a plan instead of finding it anew."""
 
     horizon: int          # H: steps of each action sequence
     iterations: int       # I: refits of the sampling distribution
     candidates: int       # J: action sequences sampled per iteration
     elites: int           # K <= J: the best ones the distribution is refitted to
+    initial_std: float | None = None    # of f_0 (None: 1, Algorithm 1's)
+    warm_start: bool = False            # f_0's mean at the previous plan, shifted (mpc_episode)
 
     def __post_init__(self):
         for name in ("horizon", "iterations", "candidates", "elites"):
@@ -44,9 +53,25 @@ class CEMConfig:
         if self.elites > self.candidates:
             raise ValueError(f"CEMConfig needs elites <= candidates, got elites={self.elites}, "
                              f"candidates={self.candidates}")
+        std = self.initial_std
+        if std is not None and not (isinstance(std, numbers.Real) and not isinstance(std, bool)
+                                    and math.isfinite(std) and std > 0):
+            raise ValueError(f"CEMConfig.initial_std must be a finite number > 0 (the standard "
+                             f"deviation of f_0) or None (1, Algorithm 1's), got {std!r}")
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"CEMConfig.warm_start must be True or False, got {self.warm_start!r}")
 
     def replace(self, **changes) -> "CEMConfig":
         return dataclasses.replace(self, **changes)
+
+    def fields(self) -> dict:
+        """The settings as a dict, the options only where they are not their defaults (so a key
+        computed from the thesis's sizes stays what it was)."""
+        out = dataclasses.asdict(self)
+        for name, default in (("initial_std", None), ("warm_start", False)):
+            if out[name] == default:
+                del out[name]
+        return out
 
 
 @dataclass(frozen=True)
@@ -78,7 +103,7 @@ class CEMIteration:
 
 def cem(objective: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, action_dim: int,
         action_bounds: tuple[float, float], seed: int | None = None,
-        trace: list | None = None) -> torch.Tensor:
+        trace: list | None = None, initial_mean: torch.Tensor | None = None) -> torch.Tensor:
     """Algorithm 1: the cross-entropy method over action sequences.
 
     Args:
@@ -88,6 +113,8 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, ac
         config: the sizes H, I, J, K. action_dim: A. action_bounds: (low, high), candidates are
             clipped to it. seed: for the candidate samples.
         trace: if a list is given, one :class:`CEMIteration` is appended per iteration.
+        initial_mean: (H, A), the mean of f_0 (None: 0, Algorithm 1's line 1; an MPC warm start
+            passes the previous plan shifted by one step).
     Returns:
         the final mean action sequence (H, A).
     """
@@ -99,9 +126,16 @@ def cem(objective: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, ac
         raise ValueError(f"action_bounds must be (low, high) with low < high, got {action_bounds}")
     H, J, K = config.horizon, config.candidates, config.elites
     g = torch.Generator().manual_seed(seed) if seed is not None else None
-    # line 1: f_0 = N(0, I)
+    # line 1: f_0 = N(0, I) (or N(initial_mean, initial_std^2 I), the options beyond the thesis)
     mean = torch.zeros(H, action_dim, dtype=torch.float64)
-    std = torch.ones(H, action_dim, dtype=torch.float64)
+    if initial_mean is not None:
+        initial_mean = torch.as_tensor(initial_mean, dtype=torch.float64)
+        if initial_mean.shape != (H, action_dim) or not all_finite(initial_mean):
+            raise ValueError(f"initial_mean must be {H} x {action_dim} finite actions (H, A), got "
+                             f"shape {tuple(initial_mean.shape)}")
+        mean = initial_mean.clone()
+    std = torch.full((H, action_dim), 1.0 if config.initial_std is None else config.initial_std,
+                     dtype=torch.float64)
     for _ in range(config.iterations):                                      # line 2
         # line 3: J candidates from f_{i-1}, clipped to the action bounds
         noise = torch.randn(J, H, action_dim, generator=g, dtype=torch.float64)

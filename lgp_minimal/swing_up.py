@@ -19,7 +19,6 @@ GP on physical states and its joint model's latent agent; ``experiments/acrobot.
 """
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import gymnasium
@@ -158,7 +157,7 @@ def row_key(agent: str, recipe, budget: Budget, reward_seed: int = 0, method: st
     """The cache key of an agent's row: its name and recipe, the CEM sizes, the episodes' number
     and length, the reward model's seed, and for the on-policy agent its rounds and refit steps."""
     spec = {"agent": agent, "recipe": None if recipe is None else recipe.key,
-            "cem": dataclasses.asdict(cem_config(budget)), "steps": budget.control_steps,
+            "cem": cem_config(budget).fields(), "steps": budget.control_steps,
             "episodes": budget.control_episodes, "reward_seed": reward_seed}
     if method == ON_POLICY:
         spec["on_policy"] = {"rounds": budget.on_policy_rounds, "refit": budget.dynamics_iterations}

@@ -23,7 +23,6 @@ them itself with the same function; it runs one episode live.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from pathlib import Path
 
 import gymnasium
@@ -145,7 +144,7 @@ def row_key(agent: str, change: str, variant: str, budget: Budget, reward_seed: 
     recipe = (physical_gp_recipe(PENDULUM, budget) if agent == PHYSICAL else
               joint_recipe(PENDULUM, budget, _seed_of(agent, budget)))
     return artefact_key({"agent": agent, "recipe": recipe.key, "change": CHANGES[change], "variant": variant,
-                         "cem": dataclasses.asdict(cem_config(budget)), "steps": budget.control_steps,
+                         "cem": cem_config(budget).fields(), "steps": budget.control_steps,
                          "evidence": [budget.transfer_rollouts, NEW_DATA_LENGTH, NEW_DATA_SEED],
                          "reward_seed": reward_seed, "plan_steps": PLAN_STEPS})
 

@@ -110,7 +110,7 @@ def test_sigma_point_expectation_is_exact_for_cubics_and_matches_monte_carlo():
         sigma_point_expectation(cubic, mean, cov[:, :2, :2])
 
 
-def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top():
+def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top(monkeypatch):
     from lgp_minimal.true_dynamics import TrueDynamics, observed_reward
     env = gymnasium.make("lgp/Pendulum-v0")
     out = mpc_episode(env, TrueDynamics(env), observed_reward(env), 6, CEMConfig(8, 3, 200, 20),
@@ -124,6 +124,20 @@ def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top():
         total += base.step(a)[1] + base.step(a)[1]
     np.testing.assert_allclose(base.state, out["states"][-1])
     assert total == pytest.approx(out["return"])
+    # a warm start begins each step's CEM at the last plan shifted by one step
+    import lgp_minimal.control as control
+    plans, original = [], control.cem
+
+    def recording(*args, **kwargs):
+        plans.append((kwargs.get("initial_mean"), original(*args, **kwargs)))
+        return plans[-1][1]
+    monkeypatch.setattr(control, "cem", recording)
+    mpc_episode(env, TrueDynamics(env), observed_reward(env), 3, CEMConfig(4, 2, 50, 5, warm_start=True),
+                seed=0, progress=False)
+    monkeypatch.undo()
+    assert plans[0][0] is None
+    for (_, before), (start, _) in zip(plans, plans[1:]):
+        torch.testing.assert_close(start, torch.cat([before[1:], before[-1:]]), rtol=0, atol=0)
     with pytest.raises(TypeError, match="propagation must have returns"):
         mpc_episode(env, TrueDynamics(env), observed_reward(env), 2, CEMConfig(2, 1, 4, 2),
                     propagation="particles")

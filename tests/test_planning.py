@@ -49,6 +49,25 @@ def test_cem_respects_the_bounds_and_is_deterministic_per_seed():
     torch.testing.assert_close(plan, again, rtol=0, atol=0)
 
 
+def test_cem_starts_at_the_given_mean_and_standard_deviation():
+    config = CEMConfig(horizon=3, iterations=2, candidates=30, elites=5, initial_std=2.0)
+    start = torch.tensor([[0.5], [-0.25], [1.0]], dtype=torch.float64)
+    trace = []
+    cem(lambda a: -a.square().sum((1, 2)), config, 1, (-4.0, 4.0), seed=0, trace=trace, initial_mean=start)
+    torch.testing.assert_close(trace[0].sample_mean, start, rtol=0, atol=0)
+    torch.testing.assert_close(trace[0].sample_std, torch.full((3, 1), 2.0, dtype=torch.float64))
+    assert trace[0].sample_mean is not start                              # the caller's tensor is not changed
+    # the options are left out of fields() at their defaults, so keys of the thesis's sizes stay
+    assert CEMConfig(2, 3, 10, 5).fields() == {"horizon": 2, "iterations": 3, "candidates": 10, "elites": 5}
+    assert config.replace(warm_start=True).fields()["warm_start"] is True
+    with pytest.raises(ValueError, match="initial_mean must be 3 x 1"):
+        cem(lambda a: a.sum((1, 2)), config, 1, (-1.0, 1.0), initial_mean=torch.zeros(2, 1))
+    with pytest.raises(ValueError, match="initial_std must be a finite number > 0"):
+        CEMConfig(2, 3, 10, 5, initial_std=0.0)
+    with pytest.raises(ValueError, match="warm_start must be True or False"):
+        CEMConfig(2, 3, 10, 5, warm_start=1)
+
+
 def test_cem_bad_arguments():
     with pytest.raises(ValueError, match="elites <= candidates"):
         CEMConfig(2, 3, 10, 20)
