@@ -163,7 +163,7 @@ class MomentMatching:
 
 def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagation=None,
                 start: str | None = None, seed: int = 0, action_repeat: int = 1,
-                progress: bool = True) -> dict:
+                action_noise: float = 0.0, progress: bool = True) -> dict:
     """Closed-loop control (Section 4.7.3): re-plan with CEM at every step, apply the first action.
 
     Args:
@@ -182,6 +182,9 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
             default) or ``MomentMatching(belief_cov)``: anything with
             ``returns(model, reward, belief (S,), actions (J, H, A)) -> (J,)``.
         seed: of the start's noise and of step t's CEM samples (seed * 100003 + t).
+        action_noise: exploration (beyond the thesis, for collecting data with the agent, as
+            PlaNet does): Gaussian noise of this standard deviation, as a fraction of the action
+            bound, added to each planned action before it is clipped and applied (0: none).
         progress: show a progress bar over the steps.
     Returns:
         a dict:
@@ -206,6 +209,9 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
                         f"MeanPropagation() or MomentMatching()), got {propagation!r}")
     if not (isinstance(action_repeat, int) and action_repeat >= 1) or steps < 1:
         raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
+    if not (isinstance(action_noise, (int, float)) and np.isfinite(action_noise) and action_noise >= 0):
+        raise ValueError(f"action_noise must be a number >= 0 (a fraction of the action bound), got {action_noise!r}")
+    noise = np.random.default_rng([seed, 7919])
     base = envs.unwrap(env)
     start = base.task_start if start is None else start
     low, high = float(base.action_space.low[0]), float(base.action_space.high[0])
@@ -229,6 +235,8 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
         with torch.no_grad():
             predicted = mean_propagation(model, belief[None], plan[None])[0]
         action = plan[0].numpy().astype(np.float32)
+        if action_noise:
+            action = np.clip(action + action_noise * high * noise.standard_normal(A), low, high).astype(np.float32)
         r = 0.0
         for _ in range(action_repeat):
             r += base.step(action)[1]

@@ -134,6 +134,59 @@ class Rollouts:
         return tuple(self.subset(np.arange(a, b)) for a, b in zip(bounds[:-1], bounds[1:]))
 
 
+def episode_sequences(env_id: str, episodes: list[dict], length: int, like: Rollouts,
+                      first_id: int) -> Rollouts:
+    """Episodes an agent collected (``control.mpc_episode``'s dicts: ``frames`` (T + 2, H, W, 3),
+    ``states`` (T + 1, P) physical, ``actions`` (T, A), ``rewards`` (T,)) as sequences of ``length``
+    steps beside the random ones: each episode cut into consecutive sequences (a remainder
+    shorter than ``length`` is left out). They take the pixel noise of ``like`` (its seed and
+    standard deviation) with rollout ids from ``first_id`` on, so that their noise differs from
+    every other rollout's and :func:`concatenate` can join them."""
+    _check_count("length", length)
+    base = envs.system(env_id)
+    cut = {k: [] for k in ("frames", "physical_states", "actions", "rewards")}
+    for e in episodes:
+        T = len(e["actions"])
+        for a in range(0, T - length + 1, length):
+            cut["frames"].append(e["frames"][a:a + length + 2])
+            cut["physical_states"].append(e["states"][a:a + length + 1])
+            cut["actions"].append(e["actions"][a:a + length])
+            cut["rewards"].append(e["rewards"][a:a + length])
+    if not cut["frames"]:
+        raise ValueError(f"the episodes hold no sequence of {length} steps (lengths "
+                         f"{[len(e['actions']) for e in episodes]})")
+    arrays = {k: np.stack(v) for k, v in cut.items()}
+    return Rollouts(env_id=env_id, frames=arrays["frames"].astype(np.uint8),
+                    states=base.observe(arrays["physical_states"]),
+                    physical_states=arrays["physical_states"].astype(np.float64),
+                    actions=arrays["actions"].astype(np.float32), rewards=arrays["rewards"].astype(np.float64),
+                    rollout_ids=first_id + np.arange(len(arrays["frames"])), seed=like.seed,
+                    pixel_noise=like.pixel_noise)
+
+
+def concatenate(*parts: Rollouts) -> Rollouts:
+    """Rollouts of one system, length, noise seed and noise level joined, in order (e.g. random
+    sequences and the agent's, :func:`episode_sequences`); their rollout ids must differ, as they
+    seed each rollout's pixel noise. The result has no collection settings of its own
+    (``config`` empty), so :func:`rollouts_fingerprint` hashes its frames."""
+    if not parts:
+        raise ValueError("concatenate needs at least one Rollouts")
+    first = parts[0]
+    for r in parts[1:]:
+        if (r.env_id, r.length, r.seed, r.pixel_noise) != (first.env_id, first.length, first.seed, first.pixel_noise):
+            raise ValueError(f"rollouts of {r.env_id} (length {r.length}, noise seed {r.seed}, noise "
+                             f"{r.pixel_noise}) cannot join those of {first.env_id} (length {first.length}, "
+                             f"noise seed {first.seed}, noise {first.pixel_noise})")
+    ids = np.concatenate([r.rollout_ids for r in parts])
+    if len(np.unique(ids)) != len(ids):
+        raise ValueError("the rollouts share rollout ids (they seed the pixel noise); give the "
+                         "added ones ids of their own (episode_sequences' first_id)")
+    join = lambda name: np.concatenate([getattr(r, name) for r in parts])
+    return Rollouts(env_id=first.env_id, frames=join("frames"), states=join("states"),
+                    physical_states=join("physical_states"), actions=join("actions"),
+                    rewards=join("rewards"), rollout_ids=ids, seed=first.seed, pixel_noise=first.pixel_noise)
+
+
 def rollouts_fingerprint(*rollouts: Rollouts) -> str:
     """sha256 (16 hex digits) identifying rollouts: their collection settings, which rollouts of
     the collected set they are, their pixel noise and actions (and frames when they were not

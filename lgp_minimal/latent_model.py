@@ -29,17 +29,26 @@ class LatentGPDynamics(nn.Module):
     gp_dynamics: the identity-mean ``GPDynamics`` on latent transitions (s_t, a_t) -> s_{t+1};
     decoder: s_t -> o_t (a ``nets.Decoder``).
 
+    reward_model: optional, a ``nets.RewardMLP`` on (s_t, a_t) trained with the rest (beyond the
+    thesis, ``latent_training.JointConfig.reward``); None for the thesis's model, whose reward is
+    fitted afterwards (``control.train_reward_model``).
+
     ``predict_mean`` makes it a model for ``propagation.mean_propagation`` and the planners, in
     latent space; ``predict_observations`` is Fig. 4.2: encode one observation, propagate the
     latent state through an action sequence, decode every predicted state.
     """
 
-    def __init__(self, encoder: nn.Module, decoder: nn.Module, gp_dynamics: GPDynamics):
+    def __init__(self, encoder: nn.Module, decoder: nn.Module, gp_dynamics: GPDynamics,
+                 reward_model: nn.Module | None = None):
         super().__init__()
         if encoder.latent_dim != decoder.latent_dim or encoder.latent_dim != gp_dynamics.state_dim:
             raise ValueError(f"latent sizes differ: encoder {encoder.latent_dim}, decoder "
                              f"{decoder.latent_dim}, GP dynamics {gp_dynamics.state_dim}")
+        if reward_model is not None and reward_model.state_dim != encoder.latent_dim:
+            raise ValueError(f"the reward model takes states of size {reward_model.state_dim}, the "
+                             f"latent states have {encoder.latent_dim}")
         self.encoder, self.decoder, self.gp_dynamics = encoder, decoder, gp_dynamics
+        self.reward_model = reward_model      # trained with the rest (JointConfig.reward > 0) or None
 
     @property
     def latent_dim(self) -> int:

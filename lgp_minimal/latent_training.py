@@ -30,7 +30,7 @@ from .checkpoint import checkpoint_path, cpu_state, load_checkpoint, save_checkp
 from .data import Rollouts, collect_rollouts, rollouts_fingerprint
 from .dynamics import GPDynamics, transitions
 from .latent_model import LatentGPDynamics
-from .nets import Decoder, Encoder
+from .nets import Decoder, Encoder, RewardMLP
 from .objectives import kl_objective, logistic_lr, mll_objective
 from .progress import tqdm
 from .sparse_gp import SparseGP
@@ -140,6 +140,16 @@ class JointConfig:
     left out of :meth:`fields`, like ``motion``). svgp_scale: the SVGP bound's weight in the objective:
     "all" (the bound of all T transitions, T/B times a minibatch's sum; left out of :meth:`fields`)
     or "batch" (B/T of it: the weight the thesis's term III has, the MLL of one minibatch).
+
+    Two terms of the thesis's Chapter 6 proposals, each off by default (and then left out of
+    :meth:`fields`, so every earlier model keeps its key):
+    multistep: k, the steps of the multi-step term (``objectives.multistep_log_likelihood``: the
+    model's own mean propagation k steps ahead from the encoding, scored on the decoded images
+    and the encodings it should reach) on ``batch_size // 4`` windows of k steps per minibatch;
+    0: left out. multistep_weight: its weight. reward: weight of the reward term, a reward MLP
+    (``nets.RewardMLP``, 100 hidden units, the model's ``reward_model``) trained with the rest on
+    the sequences' rewards, its gradient reaching the encoder; 0: left out (the reward is fitted
+    afterwards, Section 5.8).
     """
 
     epochs: int
@@ -156,6 +166,9 @@ class JointConfig:
     motion: float = 0.0
     inducing: int = 0
     svgp_scale: str = "all"
+    multistep: int = 0
+    multistep_weight: float = 1.0
+    reward: float = 0.0
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "evidence", "width"):
@@ -199,6 +212,21 @@ class JointConfig:
         if not (isinstance(self.gp_lr, (tuple, list)) and len(self.gp_lr) == 2 and all(positive(v) for v in self.gp_lr)):
             raise ValueError(f"JointConfig.gp_lr must be two finite numbers > 0, (eta0, eta*) of Eq. (5.7.1), "
                              f"got {self.gp_lr!r}")
+        if not (isinstance(self.multistep, int) and not isinstance(self.multistep, bool) and self.multistep >= 0):
+            raise ValueError(f"JointConfig.multistep must be an integer >= 0 (k steps of the multi-step "
+                             f"term; 0: left out), got {self.multistep!r}")
+        if not positive(self.multistep_weight):
+            raise ValueError(f"JointConfig.multistep_weight must be a finite number > 0, got {self.multistep_weight!r}")
+        if not (isinstance(self.reward, (int, float)) and not isinstance(self.reward, bool)
+                and np.isfinite(self.reward) and self.reward >= 0):
+            raise ValueError(f"JointConfig.reward must be a finite number >= 0 (the reward term's weight; "
+                             f"0: left out), got {self.reward!r}")
+        if (self.multistep or self.reward) and (self.objective != "mll" or self.inducing):
+            raise ValueError("the multi-step and reward terms are part of the exact GP's MLL objective; "
+                             "use objective='mll' and inducing=0")
+        if self.multistep and self.batch_size < 8:
+            raise ValueError(f"the multi-step term draws batch_size // 4 windows; batch_size must be >= 8, "
+                             f"got {self.batch_size}")
         if self.turn_epoch is not None and not positive(self.turn_epoch):
             raise ValueError(f"JointConfig.turn_epoch must be a number > 0 (E of Eq. (5.7.1)) or None, "
                              f"got {self.turn_epoch!r}")
@@ -212,34 +240,46 @@ class JointConfig:
         return dataclasses.replace(self, **changes)
 
     def fields(self) -> dict:
-        """The settings as a dict (``dataclasses.asdict``), ``motion``, ``inducing`` and
-        ``svgp_scale`` only where they are not their defaults."""
+        """The settings as a dict (``dataclasses.asdict``), ``motion``, ``inducing``, ``svgp_scale``
+        and the Chapter 6 terms only where they are not their defaults."""
         out = dataclasses.asdict(self)
-        for name in ("motion", "inducing"):
+        for name in ("motion", "inducing", "multistep", "reward"):
             if not out[name]:
                 del out[name]
-        if out["svgp_scale"] == "all":
-            del out["svgp_scale"]
+        for name, default in (("svgp_scale", "all"), ("multistep_weight", 1.0)):
+            if out[name] == default:
+                del out[name]
         return out
 
 
+REWARD_HIDDEN = 100                 # the reward MLP's hidden units (Section 5.8), also when trained jointly
+
+
 def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bool,
-                     init_from=None, inducing: int = 0, seed: int = 0) -> LatentGPDynamics:
+                     init_from=None, inducing: int = 0, seed: int = 0,
+                     reward_hidden: int = 0) -> LatentGPDynamics:
     """An untrained latent model of ``env_id``'s latent size (its GP has no evidence yet);
     ``init_from``: an ``Autoencoder`` whose encoder and decoder weights it starts from (a warm start
     from Section 5.5, beyond the thesis; a Gaussian encoder's log-variance head is not copied into a
-    Dirac encoder). ``inducing``: M > 0 makes its GP a ``SparseGP`` with M inducing inputs, which
-    start at k-means centres (seeded by ``seed``) of its first evidence."""
+    Dirac encoder), or a ``LatentGPDynamics`` (a round of ``training_scheme``), whose GP
+    reward model it also starts from (``train_joint`` gives it its GP hyperparameters with the
+    first evidence). ``inducing``: M > 0 makes its GP a
+    ``SparseGP`` with M inducing inputs, which start at k-means centres (seeded by ``seed``) of its
+    first evidence. ``reward_hidden`` > 0: a reward MLP with that many hidden units trained with it
+    (``JointConfig.reward``)."""
     latent_dim = envs.system(env_id).latent_dim
     encoder = Encoder(latent_dim, probabilistic=probabilistic, width=width)
     decoder = Decoder(latent_dim, width=width)
+    reward = RewardMLP(latent_dim, action_dim, reward_hidden) if reward_hidden else None
     if init_from is not None:
         enc_state = {k: v for k, v in init_from.encoder.state_dict().items()
                      if k in encoder.state_dict() and v.shape == encoder.state_dict()[k].shape}
         encoder.load_state_dict(enc_state, strict=False)
         decoder.load_state_dict(init_from.decoder.state_dict())
+        if reward is not None and getattr(init_from, "reward_model", None) is not None:
+            reward.load_state_dict(init_from.reward_model.state_dict())
     factory = SparseGP.factory(inducing, seed=seed) if inducing else None
-    return LatentGPDynamics(encoder, decoder, GPDynamics(latent_dim, action_dim, gp_factory=factory))
+    return LatentGPDynamics(encoder, decoder, GPDynamics(latent_dim, action_dim, gp_factory=factory), reward)
 
 
 def checkpoint_settings(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig,
@@ -260,7 +300,9 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     Args:
         train, val: sequences from :func:`collect_sequences` (or ``recipes.joint_data``).
         config: the run's settings (:class:`JointConfig`).
-        init_from: an ``Autoencoder`` to start the encoder and decoder from (beyond the thesis).
+        init_from: an ``Autoencoder`` to start the encoder and decoder from (beyond the thesis),
+            or a ``LatentGPDynamics`` to start the whole model from (its networks, its GP's
+            hyperparameters and its reward model; a round of ``training_scheme``).
         checkpoint: file written after every epoch; if it exists, training resumes from it. It is
             refused (ValueError) if it was written with other settings, other data or another warm
             start; a run with more ``epochs`` continues a finished one.
@@ -297,9 +339,14 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
     torch.manual_seed(seed)
     device = torch.device("cpu" if device is None else device)
     model = new_latent_model(env_id, train.actions.shape[-1], config.width, config.probabilistic,
-                             init_from, inducing=config.inducing, seed=seed).to(device)
+                             init_from, inducing=config.inducing, seed=seed,
+                             reward_hidden=REWARD_HIDDEN if config.reward else 0).to(device)
     obs = torch.from_numpy(train.observations).to(device)                 # (n, T + 1, 6, H, W)
     acts = torch.from_numpy(train.actions.astype(np.float32)).to(device)
+    rewards = torch.from_numpy(train.rewards.astype(np.float32)).to(device)   # (n, T), r(s_t, a_t)
+    steps_ahead = config.multistep
+    if steps_ahead > train.length:
+        raise ValueError(f"JointConfig.multistep ({steps_ahead}) must not exceed the sequences' length ({train.length})")
     val_obs = torch.from_numpy(val.observations).to(device)
     n, T = acts.shape[:2]
     N = n * T
@@ -316,7 +363,13 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
             model.gp_dynamics.gp.set_optimal_variational()
 
     set_evidence()
+    if isinstance(init_from, LatentGPDynamics) and not config.inducing:    # a whole model's warm start
+        start = init_from.require_gp()
+        model.gp_dynamics.gp.set_hyperparameters(start.lengthscale.detach(), start.outputscale.detach(),
+                                                 start.noise.detach())
     nets = list(model.encoder.parameters()) + list(model.decoder.parameters())
+    if model.reward_model is not None:
+        nets += list(model.reward_model.parameters())
     gp = model.gp_dynamics.gp
     if config.inducing:
         # between renewals q(u) moves with the latents at the networks' rate; the kernel
@@ -355,9 +408,16 @@ def train_joint(env_id: str, train: Rollouts, val: Rollouts, config: JointConfig
             if len(idx) < max(4, batch // 2) and steps > 0:
                 continue                                 # drop a small remainder batch
             i, t = idx // T, idx % T
-            extra = {k: v for k, v in (("prediction", prediction), ("motion", config.motion)) if v}
+            extra = {name: v for name, v in (("prediction", prediction), ("motion", config.motion)) if v}
             if config.svgp_scale != "all":
                 extra["svgp_scale"] = config.svgp_scale
+            if steps_ahead:             # windows of k steps: (W, k + 1) observations, (W, k) actions
+                W = batch // 4
+                wi = torch.randint(n, (W, 1), generator=generator)
+                wt = torch.randint(T - steps_ahead + 1, (W, 1), generator=generator) + torch.arange(steps_ahead + 1)
+                extra.update(multistep=config.multistep_weight, windows=(obs[wi, wt], acts[wi, wt[:, :-1]]))
+            if config.reward:
+                extra.update(reward=config.reward, rewards=rewards[i, t])
             terms = fn(model, obs[i, t], acts[i, t], obs[i, t + 1], N, generator, **extra)
             opt_nets.zero_grad()
             opt_gp.zero_grad()

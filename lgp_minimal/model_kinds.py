@@ -20,7 +20,7 @@ from .autoencoders import Autoencoder, train_autoencoder
 from .control import train_reward_model
 from .dynamics import GPDynamics, transitions
 from .latent_model import LatentGPDynamics
-from .latent_training import new_latent_model, train_joint, train_separate
+from .latent_training import REWARD_HIDDEN, new_latent_model, train_joint, train_separate
 from .nets import RewardMLP
 from .recipes import (GP_FIT, KINDS, NETWORK_KINDS, REWARD_FIT, Recipe, RepresentationData, rollouts,
                       training_config)
@@ -113,7 +113,8 @@ class JointKind(ModelKind):
     def load(self, recipe, state, base):
         c = recipe.config
         gp = gp_from_state({}, state, "gp_dynamics.")
-        model = new_latent_model(c["env_id"], gp.action_dim, c["width"], c["probabilistic"])
+        model = new_latent_model(c["env_id"], gp.action_dim, c["width"], c["probabilistic"],
+                                 reward_hidden=REWARD_HIDDEN if c.get("reward") else 0)
         model.gp_dynamics = gp
         load_state(model, state, gp)
         return model

@@ -110,7 +110,8 @@ def batch_mll(gp, states, actions, next_states) -> torch.Tensor:
 def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
                   priors: bool = True, penalty: bool = True,
                   prediction: float = 0.0, motion: float = 0.0,
-                  svgp_scale: str = "all") -> dict[str, torch.Tensor]:
+                  svgp_scale: str = "all", windows: tuple | None = None, multistep: float = 0.0,
+                  rewards: torch.Tensor | None = None, reward: float = 0.0) -> dict[str, torch.Tensor]:
     """Eq. (4.4.15) on a batch, Eqs. (4.4.17)-(4.4.19). See the module docstring.
 
     Args:
@@ -127,6 +128,13 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
             the module docstring); 0 (the default) leaves it out.
         svgp_scale: with a sparse GP, "all" (term III is the SVGP bound of all T transitions) or
             "batch" (B/T of it, the weight of the subset-of-data III of one minibatch).
+        windows, multistep: weight and data of the k-step term (:func:`multistep_log_likelihood`,
+            beyond the thesis): windows = (observations (W, k + 1, 6, 64, 64), actions (W, k, A)),
+            k consecutive steps each, predicted with the batch's transitions as the GP's evidence.
+        rewards, reward: the batch's rewards r(s_{t-1}, a_{t-1}) (B,) and the weight of the reward
+            term: the model's ``reward_model`` trained with the rest (beyond the thesis, its
+            Chapter 6's proposal), T/B sum -1/2 (r - r_hat(s_{t-1}, a_{t-1}))^2, a Gaussian of unit
+            variance as the images', its gradient reaching the encoder.
     """
     B = obs.shape[0]
     _check_batch(obs, actions, next_obs, n_total)
@@ -160,9 +168,71 @@ def mll_objective(model, obs, actions, next_obs, n_total: int, generator=None,
     if motion:
         mot = scale * motion_error(decoded_next, next_obs).sum()
         loss = loss + motion * mot.double() / n_total
+    steps = {"image": rec.new_zeros(()), "latent": rec.new_zeros(())}
+    if multistep:
+        if windows is None:
+            raise ValueError("multistep > 0 needs windows=(observations (W, k + 1, 6, 64, 64), actions (W, k, A))")
+        x = torch.cat([s_prev, actions.to(s_prev.dtype)], -1).to(gp.raw_noise.dtype)
+        steps = multistep_log_likelihood(model, x, s_next.to(x.dtype), *windows, n_total)
+        loss = loss - multistep * (steps["image"] + steps["latent"]) / n_total
+    rew = rec.new_zeros(())
+    if reward:
+        if rewards is None or getattr(model, "reward_model", None) is None:
+            raise ValueError("reward > 0 needs the batch's rewards and a model with a reward_model "
+                             "(latent_training.new_latent_model(..., reward_hidden=100))")
+        predicted = model.reward_model(s_prev, actions.to(s_prev.dtype))
+        rew = scale * (-0.5 * (rewards.to(predicted.dtype) - predicted).square().sum())
+        loss = loss - reward * rew.double() / n_total
     return {"loss": loss, "reconstruction": rec.detach(), "entropy": ent.detach(),
             "mll": mll.detach(), "mll_per_point": mll.detach() / (n_total if sparse and svgp_scale == "all" else B), "penalty": pen.detach(),
-            "prediction": pred.detach(), "motion": mot.detach()}
+            "prediction": pred.detach(), "motion": mot.detach(), "multistep_image": steps["image"].detach(),
+            "multistep_latent": steps["latent"].detach(), "reward": rew.detach()}
+
+
+def multistep_log_likelihood(model, x_train, y_train, window_obs, window_actions, n_total: int) -> dict:
+    """The k-step term (beyond the thesis: the "multi-step predictions in the training objective"
+    of its Chapter 6, PlaNet's overshooting with mean propagation in place of sampling).
+
+    For W windows (o_t, a_t, o_{t+1}, ..., a_{t+k-1}, o_{t+k}) the model's own propagation
+    (Section 4.6.1) starts at the encoding s^_0 = enc(o_t) and follows the GP's predictive mean
+    with the batch's transitions (x_train (B, S + A), y_train (B, S)) as its evidence:
+
+        s^_j = m(s^_{j-1}, a_{t+j-1}),   (m_j, v_j) = the GP predictive (3.3.11) at (s^_{j-1}, a_{t+j-1}).
+
+    Two log-likelihoods score the k predictions, each the mean over j = 1..k of a sum over the
+    windows scaled to the T training transitions (T / W), like term I:
+
+        image  = T/W 1/k sum_w sum_j log N(o_{t+j}; dec(s^_j), I)            (the decoded prediction)
+        latent = T/W 1/k sum_w sum_j log N(enc(o_{t+j}); m_j, diag v_j)      (the encoding it should reach)
+
+    With k = 1 the image term is the one-step prediction term of :func:`mll_objective` (with all
+    of the batch as evidence) and the latent term is the GP's predictive density of the next
+    encoding. Gradients reach the encoder (through s^_0 and the encodings), the decoder and the
+    GP's hyperparameters. The predictive density drops log 2 pi: -1/2 (log v + (s - m)^2 / v).
+    Returns {"image": (), "latent": ()}.
+    """
+    W, K1 = window_obs.shape[:2]
+    k = K1 - 1
+    if k < 1 or window_actions.shape[:2] != (W, k):
+        raise ValueError(f"windows need observations (W, k + 1, ...) and actions (W, k, A) with k >= 1, got "
+                         f"{tuple(window_obs.shape)} and {tuple(window_actions.shape)}")
+    gp = model.gp_dynamics.gp
+    encoded, _ = _encode(model.encoder, window_obs.flatten(0, 1), None)
+    encoded = encoded.reshape(W, K1, -1).to(x_train.dtype)                              # (W, k + 1, S)
+    state = encoded[:, 0]
+    predicted, latent = [], x_train.new_zeros(())
+    for j in range(k):
+        x = torch.cat([state, window_actions[:, j].to(state.dtype)], -1)
+        mean, var = gp_predictive(gp, x_train, y_train, x)                              # (W, S) each
+        target = encoded[:, j + 1]
+        latent = latent - 0.5 * (var.log() + (target - mean).square() / var).sum()
+        predicted.append(mean)
+        state = mean
+    states = torch.stack(predicted, 1)                                                  # (W, k, S)
+    decoded = model.decoder(states.flatten(0, 1).to(window_obs.dtype))                  # (W k, 6, H, W)
+    image = gaussian_log_likelihood(window_obs[:, 1:].flatten(0, 1), decoded).sum()
+    scale = n_total / (W * k)
+    return {"image": scale * image.double(), "latent": scale * latent}
 
 
 def gp_predictive(gp, x_train, y_train, x_test):

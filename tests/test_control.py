@@ -136,6 +136,12 @@ def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top(monke
                 seed=0, progress=False)
     monkeypatch.undo()
     assert plans[0][0] is None
+    # exploration noise: the same first plan, its action moved by noise of the given share of the bound
+    quiet, noisy = (mpc_episode(env, TrueDynamics(env), observed_reward(env), 1, CEMConfig(4, 2, 50, 5),
+                                seed=0, action_noise=noise, progress=False)["actions"][0, 0] for noise in (0.0, 0.5))
+    assert quiet != noisy and abs(noisy - quiet) < 4 * 0.5 * 2.0 and abs(noisy) <= 2.0
+    with pytest.raises(ValueError, match="action_noise must be a number >= 0"):
+        mpc_episode(env, TrueDynamics(env), observed_reward(env), 1, CEMConfig(4, 2, 50, 5), action_noise=-1)
     for (_, before), (start, _) in zip(plans, plans[1:]):
         torch.testing.assert_close(start, torch.cat([before[1:], before[-1:]]), rtol=0, atol=0)
     with pytest.raises(TypeError, match="propagation must have returns"):

@@ -225,3 +225,83 @@ def test_encode_rollouts_encodes_the_observations_before_each_action(tiny_sequen
     n, T = train.actions.shape[:2]
     assert z.shape == (n * T, model.latent_dim)
     torch.testing.assert_close(z[T + 2], model.encode(torch.from_numpy(train.observations[1, 2][None]))[0])
+
+
+def test_multistep_term_propagates_the_gp_mean_and_scores_images_and_encodings_by_hand():
+    """Chapter 6's k-step term: s^_0 = enc(o_t), s^_j = m(s^_{j-1}, a), the decoded s^_j against
+    o_{t+j} and the encodings against the GP predictive, each the mean over j of a sum scaled to T."""
+    from lgp_minimal.objectives import multistep_log_likelihood
+
+    model, obs, actions, nxt = tiny_model(B=8)
+    T, W, k = 40, 3, 2
+    g = torch.Generator().manual_seed(3)
+    win_obs, win_act = torch.rand(W, k + 1, 6, 64, 64, generator=g), torch.randn(W, k, 1, generator=g)
+    plain = mll_objective(model, obs, actions, nxt, n_total=T)
+    terms = mll_objective(model, obs, actions, nxt, n_total=T, windows=(win_obs, win_act), multistep=0.5)
+    gp = model.gp_dynamics.gp
+    with torch.no_grad():
+        x_ev = torch.cat([model.encoder(obs), actions], -1).double()
+        y_ev = model.encoder(nxt).double()
+        enc = model.encoder(win_obs.flatten(0, 1)).reshape(W, k + 1, -1).double()
+        state, image, latent = enc[:, 0], 0.0, 0.0
+        for j in range(k):
+            mean, var = gp_predictive(gp, x_ev, y_ev, torch.cat([state, win_act[:, j].double()], -1))
+            latent += Normal(mean, var.sqrt()).log_prob(enc[:, j + 1]).sum() + 0.5 * math.log(2 * math.pi) * mean.numel()
+            image += -0.5 * (win_obs[:, j + 1] - model.decoder(mean.float())).square().sum()
+            state = mean
+    scale = T / (W * k)
+    torch.testing.assert_close(terms["multistep_image"], scale * image.double(), rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(terms["multistep_latent"], scale * latent, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(terms["loss"] - plain["loss"], -0.5 * (scale * image.double() + scale * latent) / T,
+                               rtol=1e-4, atol=1e-6)
+    terms["loss"].backward()
+    assert all(p.grad is not None for p in model.encoder.parameters())
+    assert gp.raw_lengthscale.grad is not None and float(plain["multistep_image"]) == 0.0
+    with pytest.raises(ValueError, match="multistep > 0 needs windows"):
+        mll_objective(model, obs, actions, nxt, n_total=T, multistep=1.0)
+    with pytest.raises(ValueError, match="actions \\(W, k, A\\)"):
+        multistep_log_likelihood(model, x_ev, y_ev, win_obs, win_act[:, :1], T)
+
+
+def test_reward_term_trains_the_reward_model_with_the_encoder():
+    from lgp_minimal.nets import RewardMLP
+
+    model, obs, actions, nxt = tiny_model(B=8)
+    T = 40
+    rewards = torch.linspace(0, 1, 8)
+    with pytest.raises(ValueError, match="reward > 0 needs the batch's rewards and a model with a reward_model"):
+        mll_objective(model, obs, actions, nxt, n_total=T, rewards=rewards, reward=2.0)
+    torch.manual_seed(0)
+    model.reward_model = RewardMLP(2, 1, 16)
+    plain = mll_objective(model, obs, actions, nxt, n_total=T)
+    terms = mll_objective(model, obs, actions, nxt, n_total=T, rewards=rewards, reward=2.0)
+    with torch.no_grad():
+        hand = T / 8 * -0.5 * (rewards - model.reward_model(model.encoder(obs), actions)).square().sum()
+    torch.testing.assert_close(terms["reward"], hand)
+    torch.testing.assert_close(terms["loss"] - plain["loss"], -2.0 * hand.double() / T, rtol=1e-5, atol=1e-7)
+    terms["loss"].backward()
+    assert all(p.grad is not None for p in model.encoder.parameters())
+    assert all(p.grad is not None for p in model.reward_model.parameters())
+    with pytest.raises(ValueError, match="reward model takes states of size 3"):
+        LatentGPDynamics(model.encoder, model.decoder, model.gp_dynamics, RewardMLP(3, 1, 4))
+
+
+def test_a_joint_run_with_both_chapter_6_terms_warm_starts_a_whole_model(tiny_sequences):
+    train, val = tiny_sequences
+    config = JointConfig(epochs=2, batch_size=16, evidence=20, width=4, seed=0, multistep=3, reward=1.0)
+    assert config.fields()["multistep"] == 3 and "multistep" not in config.replace(multistep=0, reward=0.0).fields()
+    assert "multistep_weight" not in config.fields() and "reward" not in JointConfig(1, 8, 4, 4).fields()
+    model, h = train_joint("lgp/Pendulum-v0", train, val, config, progress=False)
+    assert model.reward_model is not None and np.isfinite(h["loss"]).all()
+    # a later round starts from the whole model: networks, reward model and GP hyperparameters
+    again, _ = train_joint("lgp/Pendulum-v0", train, val, config.replace(epochs=1, gp_lr=(1e-12, 2e-12)),
+                           init_from=model, progress=False)
+    torch.testing.assert_close(again.require_gp().lengthscale, model.require_gp().lengthscale, rtol=1e-6, atol=0)
+    for bad, match in (({"multistep": -1}, "multistep must be an integer >= 0"),
+                       ({"reward": float("nan")}, "reward must be a finite number >= 0"),
+                       ({"multistep": 2, "inducing": 4}, "part of the exact GP's MLL objective"),
+                       ({"multistep_weight": 0.0}, "multistep_weight must be a finite number > 0")):
+        with pytest.raises(ValueError, match=match):
+            config.replace(**bad)
+    with pytest.raises(ValueError, match="must not exceed the sequences' length"):
+        train_joint("lgp/Pendulum-v0", train, val, config.replace(multistep=train.length + 1), progress=False)
