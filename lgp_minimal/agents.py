@@ -109,15 +109,20 @@ class LatentAgent:
         return float(self.reward_history["val_loss"][self.reward_history["best_epoch"] - 1])
 
     def readout(self) -> np.ndarray:
-        """Section 5.3's read-out of the physical state from the latent state: one RBF SVR per
-        physical dimension, fitted on the training encodings and tested on the test sequences;
-        the test RMSE relative to each dimension's spread (0: read off exactly; 1: no better than
-        the dimension's mean), (P,)."""
-        flat = lambda states: states[:, :-1].reshape(-1, states.shape[-1])   # the states of o_0..o_{T-1}
-        z_test = self.model.encode_rollouts(self.test).numpy()
-        rmse = svr_regression_error(self.z, flat(self.train.states), z_test, flat(self.test.states),
-                                    per_dimension=True)
-        return rmse / flat(self.test.states).std(0)
+        """:func:`relative_readout` of its model, fitted on its training encodings ``z``."""
+        return relative_readout(self.model, self.train, self.test, self.z)
+
+
+def relative_readout(model, train: Rollouts, test: Rollouts, z_train: np.ndarray | None = None) -> np.ndarray:
+    """Section 5.3's read-out of the physical state from a latent model's state: one RBF SVR per
+    dimension of the observed state, fitted on the encodings of ``train`` (``z_train`` if given)
+    and tested on ``test``; the test RMSE relative to each dimension's spread (0: read off
+    exactly; 1: no better than the dimension's mean), (S,)."""
+    flat = lambda states: states[:, :-1].reshape(-1, states.shape[-1])       # the states of o_0..o_{T-1}
+    z_train = model.encode_rollouts(train).numpy() if z_train is None else z_train
+    z_test = model.encode_rollouts(test).numpy()
+    rmse = svr_regression_error(z_train, flat(train.states), z_test, flat(test.states), per_dimension=True)
+    return rmse / flat(test.states).std(0)
 
 
 def latent_agent(recipe: Recipe, device=None, reward_seed: int = 0) -> LatentAgent:

@@ -35,6 +35,7 @@ import gymnasium
 import numpy as np
 
 from . import envs
+from .checkpoint import state_fingerprint
 from .control import mpc_episode, train_reward_model
 from .data import Rollouts, concatenate, episode_sequences
 from .files import atomic_write
@@ -88,15 +89,20 @@ def fit_reward(model: LatentGPDynamics, data: Rollouts, seed: int = 0):
     return train_reward_model(z, data.actions.reshape(-1, A), data.rewards.reshape(-1), seed=seed)[0]
 
 
-def _save_episodes(path: Path, episodes: list[dict]) -> None:
+def _save_episodes(path: Path, episodes: list[dict], settings: str) -> None:
     arrays = {f"{k}_{e}": np.asarray(run[k]) for e, run in enumerate(episodes) for k in EPISODE_KEYS}
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
+    np.savez_compressed(buffer, settings=np.array(settings), **arrays)
     atomic_write(path, buffer.getvalue())
 
 
-def _load_episodes(path: Path, count: int) -> list[dict]:
+def _load_episodes(path: Path, count: int, settings: str) -> list[dict]:
+    """A round's episodes kept by an earlier run, refused if that run had other settings or
+    another agent (they would not be what this run collects)."""
     with np.load(path) as f:
+        if "settings" not in f.files or str(f["settings"]) != settings:
+            raise ValueError(f"{path} holds episodes collected with other settings or by another agent; "
+                             f"delete it (or give another folder) to collect them again")
         return [{k: f[f"{k}_{e}"] for k in EPISODE_KEYS} for e in range(count)]
 
 
@@ -123,6 +129,9 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
         raise TypeError(f"scheme must be a SchemeConfig, got {type(scheme).__name__}")
     if not isinstance(joint, JointConfig):
         raise TypeError(f"joint must be a JointConfig, got {type(joint).__name__}")
+    if scheme.rounds and scheme.steps < train.length:
+        raise ValueError(f"SchemeConfig.steps ({scheme.steps}) must be at least the sequences' length "
+                         f"({train.length}): each episode joins the data as sequences of that length")
     system = envs.system(env_id)
     folder = None if folder is None else Path(folder)
     if folder is not None:
@@ -145,15 +154,18 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
     for r in tqdm(range(1, scheme.rounds + 1), desc="rounds", disable=not progress, leave=False):
         t0 = time.perf_counter()
         path = checkpoint(f"round-{r}-episodes.npz")
+        settings = json.dumps({"scheme": scheme.fields(), "cem": cem.fields(), "round": r, "env_id": env_id,
+                               "model": state_fingerprint(model), "reward": state_fingerprint(reward)},
+                              sort_keys=True)
         if path is not None and path.is_file():
-            episodes = _load_episodes(path, scheme.episodes)
+            episodes = _load_episodes(path, scheme.episodes, settings)
         else:
             episodes = [mpc_episode(env, model, reward, scheme.steps, cem, propagation=propagation,
                                     start=start, seed=1000 * r + e, action_repeat=system.action_repeat,
                                     action_noise=scheme.exploration, progress=False)
                         for e in range(scheme.episodes)]
             if path is not None:
-                _save_episodes(path, episodes)
+                _save_episodes(path, episodes, settings)
         collect_s = time.perf_counter() - t0
         data = concatenate(data, episode_sequences(env_id, episodes, train.length, train, r * ID_STRIDE))
         t0 = time.perf_counter()

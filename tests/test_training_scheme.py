@@ -58,9 +58,14 @@ def test_a_round_collects_with_the_agent_trains_on_all_data_and_resumes(sequence
     again = task_including_training(PENDULUM, train, val, joint, scheme, cem, folder=tmp_path, progress=False)
     for k, v in out["model"].state_dict().items():
         torch.testing.assert_close(again["model"].state_dict()[k], v)
+    other = SchemeConfig(rounds=1, episodes=1, steps=9, epochs=1, exploration=0.1)
+    with pytest.raises(ValueError, match="round-1-episodes.npz holds episodes collected with other settings"):
+        task_including_training(PENDULUM, train, val, joint, other, cem, folder=tmp_path, progress=False)
     with pytest.raises(ValueError, match="SchemeConfig.epochs must be an integer >= 1"):
         SchemeConfig(rounds=1, epochs=0)
     with pytest.raises(ValueError, match="exploration must be a number >= 0"):
         SchemeConfig(rounds=1, exploration=-0.1)
+    with pytest.raises(ValueError, match="steps \\(7\\) must be at least the sequences' length \\(8\\)"):
+        task_including_training(PENDULUM, train, val, joint, SchemeConfig(rounds=1, steps=7), cem)
     with pytest.raises(TypeError, match="scheme must be a SchemeConfig"):
         task_including_training(PENDULUM, train, val, joint, {"rounds": 1}, cem)

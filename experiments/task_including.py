@@ -1,0 +1,146 @@
+"""The thesis's Chapter 6 proposals for control from pixels, lever by lever: CartPole balance.
+
+The book's joint model (Section 5.7.2 with the prediction term, chapter 5.7) balances the CartPole
+from pixels for few of 100 steps (``cartpole_balance.py``), although CEM on the simulator and the
+GP on physical states hold it for all 100. The thesis proposes (Sections 5.8 and 6) multi-step
+predictions in the training objective, the reward model trained jointly, and a training scheme
+that includes the task, collecting data with the current agent. Each lever here continues the
+training of the book's stored joint model of the first joint seed for the same number of epochs
+(so that more training alone is one of the rows), with one change:
+
+- "more epochs": the book's objective on the random sequences (the control);
+- "multi-step term": the k-step term (``JointConfig.multistep``, k = ``STEPS_AHEAD``);
+- "reward trained jointly": the reward MLP in the objective (``JointConfig.reward``, weight
+  ``REWARD_WEIGHT``, PlaNet's);
+- "the agent's data": the task-including loop (``training_scheme.task_including_training``):
+  ``rounds`` rounds of one MPC episode from the balance start with exploration noise 0.3
+  (PlaNet's), added to the sequences, then the epochs of the round on all of them;
+- "all three": the loop with both terms.
+
+Each lever is judged on ``control_episodes`` balance episodes (episode e with seed e, the book's
+CEM sizes, model steps of the system's action repeat): the steps until the pole first leaves 0.5
+rad of upright (``cartpole_balance.steps_up``), with the return, the read-out of every coordinate
+of the observed state from the latent state (Section 5.3, relative: 0 read off exactly, 1 no
+better than the mean), the image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's
+measure) and the training's seconds. The lever with the most steps up on the first seed (all
+three on a tie) is then run on every other joint seed from that seed's book model, trained first
+where the store lacks it. Every seed run is a row.
+
+Writes ``experiments/results/task_including.json``, which chapter 6.3 renders; rows and
+checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are finished.
+
+    LGP_BUDGET=cpu python experiments/task_including.py [--results-dir DIR]
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cartpole_balance import steps_up  # noqa: E402  (the balance measure of chapter 5.8's record)
+
+from lgp_minimal import envs, get_device  # noqa: E402
+from lgp_minimal.agents import BOOK_PROPAGATION, relative_readout, run_episodes  # noqa: E402
+from lgp_minimal.data import cache_dir  # noqa: E402
+from lgp_minimal.latent_training import latent_multistep_errors, train_joint  # noqa: E402
+from lgp_minimal.recipes import cem_config, joint_recipe, rollouts, training_config  # noqa: E402
+from lgp_minimal.results import cached_row, run_experiment  # noqa: E402
+from lgp_minimal.store import artefact_key  # noqa: E402
+from lgp_minimal.trained_models import get_model  # noqa: E402
+from lgp_minimal.training_scheme import SchemeConfig, fit_reward, task_including_training  # noqa: E402
+
+CARTPOLE = "lgp/CartPole-v0"
+START = "upright"                  # the balance task
+STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps, 0.3 s of CartPole
+REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
+EXPLORATION = 0.3                  # PlaNet's action noise while collecting
+HORIZON = 10                       # Fig. 5.20's prediction steps
+STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
+
+
+def sizes(budget) -> dict:
+    """The loop's rounds (twice the budget's on-policy rounds) and epochs per round (a 25th of
+    the joint epochs, at least 1); every lever trains rounds x epochs epochs."""
+    rounds = 2 * budget.on_policy_rounds
+    return {"rounds": rounds, "epochs": max(1, budget.joint_epochs // 25)}
+
+
+def levers() -> dict[str, dict]:
+    """Each lever: the changes to the joint settings and whether it runs the loop."""
+    terms = {"multistep": STEPS_AHEAD, "reward": REWARD_WEIGHT}
+    return {"more epochs": {"changes": {}, "loop": False},
+            "multi-step term": {"changes": {"multistep": STEPS_AHEAD}, "loop": False},
+            "reward trained jointly": {"changes": {"reward": REWARD_WEIGHT}, "loop": False},
+            "the agent's data": {"changes": {}, "loop": True},
+            "all three": {"changes": terms, "loop": True}}
+
+
+def lever_row(name: str, lever: dict, seed: int, budget, device, folder: Path) -> dict:
+    book = joint_recipe(CARTPOLE, budget, seed)
+    first = get_model(book, device=device, progress=False).model
+    train, val, test = rollouts(book.config["data"], progress=False)
+    base = training_config(book)
+    n = sizes(budget)
+    joint = base.replace(**{k: (min(v, train.length) if k == "multistep" else v) for k, v in lever["changes"].items()})
+    config = cem_config(budget)
+    t0 = time.perf_counter()
+    rounds = None
+    if lever["loop"]:
+        scheme = SchemeConfig(rounds=n["rounds"], episodes=1, steps=max(budget.control_steps, train.length), epochs=n["epochs"],
+                              exploration=EXPLORATION, start=START)
+        out = task_including_training(CARTPOLE, train, val, joint, scheme, config, first=first, folder=folder,
+                                      propagation=BOOK_PROPAGATION, device=device, progress=False)
+        model, reward, rounds = out["model"], out["reward"], out["rounds"]
+    else:
+        model, _ = train_joint(CARTPOLE, train, val, joint.replace(epochs=n["rounds"] * n["epochs"]),
+                               init_from=first, checkpoint=folder / "joint.pt", device=device, progress=False)
+        reward = fit_reward(model, train, joint.seed)
+    seconds = time.perf_counter() - t0
+    env = gymnasium.make(CARTPOLE)
+    runs = run_episodes(env, model, reward, budget, start=START, action_repeat=envs.system(CARTPOLE).action_repeat)
+    up = [steps_up(run) for run in runs]
+    image = latent_multistep_errors(model, test, min(HORIZON, test.length))["image_sse"]
+    readout = relative_readout(model, train, test)
+    T = budget.control_steps
+    return {"quantity": f"CartPole balance from pixels, {name}, seed {seed}: steps with the pole up "
+                        f"(mean over {len(runs)} episodes, of {T})",
+            "value": float(np.mean(up)), "thesis": None,
+            "note": f"per episode {', '.join(map(str, up))}; read-out of theta_dot {readout[-1]:.2f}; image "
+                    f"error {image[0]:.1f} (1 step), {image[-1]:.1f} ({len(image)} steps); {seconds / 60:.1f} min",
+            "data": {"lever": name, "seed": seed, "steps_up": up, "returns": [float(r["return"]) for r in runs],
+                     "readout": dict(zip(STATE_NAMES, map(float, readout))),
+                     "image_sse": [float(v) for v in image], "train_seconds": seconds,
+                     "joint": joint.fields(), "rounds": rounds, "sizes": n}}
+
+
+def measure(budget) -> list[dict]:
+    torch.manual_seed(0)
+    device = get_device()
+    cache = cache_dir() / "experiments" / "task_including"
+    rows = []
+
+    def row(name, seed):
+        lever = levers()[name]
+        key = artefact_key({"lever": lever, "seed": seed, "sizes": sizes(budget), "book": joint_recipe(
+            CARTPOLE, budget, seed).key, "cem": cem_config(budget).fields(), "episodes": budget.control_episodes,
+            "steps": budget.control_steps})
+        out = cached_row(cache, key, lambda: lever_row(name, lever, seed, budget, device, cache / key))
+        print(out["quantity"], out["value"], out["note"], flush=True)
+        rows.append(out)
+        return out
+
+    first = budget.joint_seeds[0]
+    found = {name: row(name, first)["value"] for name in levers()}
+    best = max(reversed(list(found)), key=found.get)          # the last listed (all three) wins a tie
+    for seed in budget.joint_seeds[1:]:
+        row(best, seed)
+    return rows
+
+
+if __name__ == "__main__":
+    run_experiment(__file__, __doc__, measure)
