@@ -40,12 +40,10 @@ from __future__ import annotations
 import copy
 
 import gymnasium
-import numpy as np
 import torch
 
-from lgp_minimal.envs import angle_normalize  # (importing envs registers the environments)
 from lgp_minimal import get_device
-from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent
+from lgp_minimal.agents import BOOK_PROPAGATION, latent_agent, steps_up
 from lgp_minimal.control import mpc_episode, on_policy_mpc
 from lgp_minimal import envs
 from lgp_minimal.recipes import MOTION_WEIGHT, Recipe, cem_config, joint_recipe, physical_gp_recipe
@@ -80,13 +78,6 @@ def lever_recipes(budget) -> dict[str, Recipe]:
                    {"motion": JOINT_MOTION_WEIGHT, **sequences}}
     return {lever: Recipe(f"{base.name}, {lever}", "joint", {**base.config, **change}, base.init_from)
             for lever, change in changes.items()}
-
-
-def steps_up(run: dict) -> int:
-    """Model steps from the start until |theta| first reaches 0.5 rad (all of them if never)."""
-    theta = angle_normalize(run["states"][1:, 2])
-    down = np.flatnonzero(np.abs(theta) >= 0.5)
-    return int(down[0]) if len(down) else len(theta)
 
 
 def measure(budget) -> list[dict]:

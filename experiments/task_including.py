@@ -13,13 +13,13 @@ training of the book's stored joint model of the first joint seed for the same n
 - "reward trained jointly": the reward MLP in the objective (``JointConfig.reward``, weight
   ``REWARD_WEIGHT``, PlaNet's);
 - "the agent's data": the task-including loop (``training_scheme.task_including_training``):
-  ``rounds`` rounds of one MPC episode from the balance start with exploration noise 0.3
-  (PlaNet's), added to the sequences, then the epochs of the round on all of them;
+  the rounds of ``recipes.scheme_config``: one MPC episode from the balance start with
+  exploration noise 0.3 (PlaNet's), added to the sequences, then the round's epochs on all of them;
 - "all three": the loop with both terms.
 
 Each lever is judged on ``control_episodes`` balance episodes (episode e with seed e, the book's
 CEM sizes, model steps of the system's action repeat): the steps until the pole first leaves 0.5
-rad of upright (``cartpole_balance.steps_up``), with the return, the read-out of every coordinate
+rad of upright (``agents.steps_up``, as in ``cartpole_balance.py``), with the return, the read-out of every coordinate
 of the observed state from the latent state (Section 5.3, relative: 0 read off exactly, 1 no
 better than the mean), the image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's
 measure) and the training's seconds. The lever with the most steps up on the first seed (all
@@ -33,41 +33,35 @@ checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are
 """
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import gymnasium
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cartpole_balance import steps_up  # noqa: E402  (the balance measure of chapter 5.8's record)
-
-from lgp_minimal import envs, get_device  # noqa: E402
-from lgp_minimal.agents import BOOK_PROPAGATION, relative_readout, run_episodes  # noqa: E402
-from lgp_minimal.data import cache_dir  # noqa: E402
-from lgp_minimal.latent_training import latent_multistep_errors, train_joint  # noqa: E402
-from lgp_minimal.recipes import cem_config, joint_recipe, rollouts, training_config  # noqa: E402
-from lgp_minimal.results import cached_row, run_experiment  # noqa: E402
-from lgp_minimal.store import artefact_key  # noqa: E402
-from lgp_minimal.trained_models import get_model  # noqa: E402
-from lgp_minimal.training_scheme import SchemeConfig, fit_reward, task_including_training  # noqa: E402
+from lgp_minimal import envs, get_device
+from lgp_minimal.agents import BOOK_PROPAGATION, relative_readout, run_episodes, steps_up
+from lgp_minimal.data import cache_dir
+from lgp_minimal.latent_training import latent_multistep_errors, train_joint
+from lgp_minimal.recipes import cem_config, joint_recipe, rollouts, scheme_config, training_config
+from lgp_minimal.results import cached_row, run_experiment
+from lgp_minimal.store import artefact_key
+from lgp_minimal.trained_models import get_model
+from lgp_minimal.training_scheme import fit_reward, task_including_training
 
 CARTPOLE = "lgp/CartPole-v0"
 START = "upright"                  # the balance task
 STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps, 0.3 s of CartPole
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
-EXPLORATION = 0.3                  # PlaNet's action noise while collecting
 HORIZON = 10                       # Fig. 5.20's prediction steps
 STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
 
 
 def sizes(budget) -> dict:
-    """The loop's rounds (twice the budget's on-policy rounds) and epochs per round (a 25th of
-    the joint epochs, at least 1); every lever trains rounds x epochs epochs."""
-    rounds = 2 * budget.on_policy_rounds
-    return {"rounds": rounds, "epochs": max(1, budget.joint_epochs // 25)}
+    """The loop's rounds and epochs per round (``recipes.scheme_config``); every lever trains
+    rounds x epochs epochs."""
+    scheme = scheme_config(budget, START)
+    return {"rounds": scheme.rounds, "epochs": scheme.epochs}
 
 
 def levers() -> dict[str, dict]:
@@ -91,8 +85,7 @@ def lever_row(name: str, lever: dict, seed: int, budget, device, folder: Path) -
     t0 = time.perf_counter()
     rounds = None
     if lever["loop"]:
-        scheme = SchemeConfig(rounds=n["rounds"], episodes=1, steps=max(budget.control_steps, train.length), epochs=n["epochs"],
-                              exploration=EXPLORATION, start=START)
+        scheme = scheme_config(budget, START)
         out = task_including_training(CARTPOLE, train, val, joint, scheme, config, first=first, folder=folder,
                                       propagation=BOOK_PROPAGATION, device=device, progress=False)
         model, reward, rounds = out["model"], out["reward"], out["rounds"]

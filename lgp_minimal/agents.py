@@ -10,7 +10,8 @@ model they plan with; this module builds them the same way everywhere:
   or trained) with the thesis's reward MLP fitted on the encodings of its training sequences
   (Section 5.8), with Section 5.3's read-out of the physical state from its latent state
   (``LatentAgent.readout``);
-- episode summaries: ``first_up`` (the first step within 30 degrees of upright) and
+- episode summaries: ``first_up`` (the first step within 30 degrees of upright), ``steps_up``
+  (the steps a balance episode stays within 0.5 rad of upright) and
   ``hold_angle`` (where an episode holds the pendulum, the mean of its last 20 steps' degrees
   from upright), both from the environment's ``goal_angle`` that ``mpc_episode`` records;
 - ``on_policy_agent``: a latent agent after Chapter 6's on-policy rounds (its own episodes added
@@ -70,6 +71,16 @@ def first_up(run: dict, degrees: float = 30.0) -> int | None:
     (:func:`goal_angles`; None if never)."""
     near = np.flatnonzero(np.abs(goal_angles(run)) < degrees)
     return int(near[0]) if len(near) else None
+
+
+BALANCE_RADIANS = 0.5               # a balanced pole stays within this of upright (chapter 5.8)
+
+
+def steps_up(run: dict, radians: float = BALANCE_RADIANS) -> int:
+    """Model steps of a balance episode until the system first leaves ``radians`` of its goal
+    posture (:func:`goal_angles` from the first step on; all of them if never)."""
+    away = np.flatnonzero(np.abs(goal_angles(run)[1:]) >= np.degrees(radians))
+    return int(away[0]) if len(away) else len(goal_angles(run)) - 1
 
 
 def hold_angle(run: dict, last: int = 20) -> float:

@@ -31,6 +31,7 @@ from .budget import Budget
 from .data import DATA_VERSION, Rollouts, collect_rollouts
 from .latent_training import JointConfig
 from .planning import CEMConfig
+from .training_scheme import SchemeConfig
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR
 from .representation import MOTION_VARIANTS, VARIANTS, RepresentationData
 
@@ -173,6 +174,19 @@ def cem_config(budget: Budget) -> CEMConfig:
     """The CEM sizes of Section 4.7.3 (H, I, J, K) that the book's MPC plans with at ``budget``."""
     return CEMConfig(horizon=budget.cem_horizon, iterations=budget.cem_iterations,
                      candidates=budget.cem_candidates, elites=budget.cem_elites)
+
+
+SCHEME_EXPLORATION = 0.3             # PlaNet's action noise while collecting (Hafner et al., 2019)
+
+
+def scheme_config(budget: Budget, start: str | None = None) -> SchemeConfig:
+    """The task-including loop's settings at ``budget`` (``training_scheme``, beyond the thesis):
+    twice ``on_policy_rounds`` rounds of one episode of ``control_steps`` steps (at least one
+    sequence long) with PlaNet's exploration noise, each followed by a 25th of ``joint_epochs``
+    epochs (at least 1). ``start``: the episodes' start (None: the system's task start)."""
+    return SchemeConfig(rounds=2 * budget.on_policy_rounds, episodes=1,
+                        steps=max(budget.control_steps, budget.joint_transitions),
+                        epochs=max(1, budget.joint_epochs // 25), exploration=SCHEME_EXPLORATION, start=start)
 
 
 def moment_matching_cem_config(budget: Budget) -> CEMConfig:

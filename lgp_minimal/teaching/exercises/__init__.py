@@ -19,6 +19,7 @@ solutions/ by :mod:`lgp_minimal.teaching.exercise_generation`.
 - ``transfer``: 05_9, transfer by new evidence and the plan error
 - ``sparse_gps``: 06_1, the collapsed bound's trace term and the sparse predictive mean
 - ``adding_a_system``: 06_2, an Acrobot variant through the registry and a reward on its encoding
+- ``task_including_training``: 06_3, the image part of the k-step term
 - ``compare``: shared by all: ``CheckFailed``, ``call_student`` and the comparison helpers
 - ``fixtures``: shared by Chapter 5's checkers: random images and a tiny latent model
 """
@@ -34,6 +35,7 @@ from .planning_and_control import check_cem_refit, check_mpc_loop
 from .representation_learning import check_frame_errors, check_reconstruction_error, check_svr_regression
 from .sampling_trajectories import check_mm_mean, check_monte_carlo_mean
 from .sparse_gps import check_sparse_mean, check_trace_term
+from .task_including_training import check_multistep_image_term
 from .transfer import check_plan_error, check_update_evidence
 
 __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterior", "check_mll",
@@ -43,4 +45,4 @@ __all__ = ["check_reparametrize", "check_vae_loss", "check_rbf", "check_posterio
            "check_set_evidence",
            "check_image_errors", "check_reward_data", "check_latent_mpc_action", "check_update_evidence",
            "check_plan_error", "check_trace_term", "check_sparse_mean", "check_heavy_acrobot",
-           "check_tip_height_reward"]
+           "check_tip_height_reward", "check_multistep_image_term"]
