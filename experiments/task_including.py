@@ -1,30 +1,34 @@
-"""The thesis's Chapter 6 proposals for control from pixels, lever by lever: CartPole balance.
+"""The thesis's Chapter 6 proposals for control from pixels, lever by lever: CartPole balance and
+the Pendulum swing-up.
 
 The book's joint model (Section 5.7.2 with the prediction term, chapter 5.7) balances the CartPole
 from pixels for few of 100 steps (``cartpole_balance.py``), although CEM on the simulator and the
-GP on physical states hold it for all 100. The thesis proposes (Sections 5.8 and 6) multi-step
-predictions in the training objective, the reward model trained jointly, and a training scheme
-that includes the task, collecting data with the current agent. Each lever here continues the
-training of the book's stored joint model of the first joint seed for the same number of epochs
-(so that more training alone is one of the rows), with one change:
+GP on physical states hold it for all 100; on the Pendulum its seeds trail the physical GP's
+swing-up by different amounts (``swing_up_returns.py``). The thesis proposes (Sections 5.8 and 6)
+multi-step predictions in the training objective, the reward model trained jointly, and a
+training scheme that includes the task, collecting data with the current agent. For each system
+(``TASKS``: its task's start and what is measured), each lever continues the training of the
+book's stored joint model of the first joint seed for the same number of epochs (so that more
+training alone is one of the rows), with one change:
 
 - "more epochs": the book's objective on the random sequences (the control);
 - "multi-step term": the k-step term (``JointConfig.multistep``, k = ``STEPS_AHEAD``);
 - "reward trained jointly": the reward MLP in the objective (``JointConfig.reward``, weight
   ``REWARD_WEIGHT``, PlaNet's);
-- "the agent's data": the task-including loop (``training_scheme.task_including_training``):
-  the rounds of ``recipes.scheme_config``: one MPC episode from the balance start with
-  exploration noise 0.3 (PlaNet's), added to the sequences, then the round's epochs on all of them;
+- "the agent's data": the task-including loop (``training_scheme.task_including_training``) with
+  the rounds of ``recipes.scheme_config``: one MPC episode from the task's start with exploration
+  noise 0.3 (PlaNet's), added to the sequences, then the round's epochs on all of them;
 - "all three": the loop with both terms.
 
-Each lever is judged on ``control_episodes`` balance episodes (episode e with seed e, the book's
-CEM sizes, model steps of the system's action repeat): the steps until the pole first leaves 0.5
-rad of upright (``agents.steps_up``, as in ``cartpole_balance.py``), with the return, the read-out of every coordinate
-of the observed state from the latent state (Section 5.3, relative: 0 read off exactly, 1 no
-better than the mean), the image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's
-measure) and the training's seconds. The lever with the most steps up on the first seed (all
-three on a tie) is then run on every other joint seed from that seed's book model, trained first
-where the store lacks it. Every seed run is a row.
+Each lever is judged on ``control_episodes`` episodes from the task's start (episode e with seed
+e, the book's CEM sizes, model steps of the system's action repeat): on CartPole the steps until
+the pole first leaves 0.5 rad of upright (``agents.steps_up``, as in ``cartpole_balance.py``), on
+the Pendulum the return; with the return, the read-out of every coordinate of the observed state
+from the latent state (Section 5.3, relative: 0 read off exactly, 1 no better than the mean), the
+image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's measure) and the training's
+seconds. The lever with the best value on the first seed (all three on a tie) is then run on every
+other joint seed from that seed's book model, trained first where the store lacks it. Every seed
+run is a row.
 
 Writes ``experiments/results/task_including.json``, which chapter 6.3 renders; rows and
 checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are finished.
@@ -34,6 +38,7 @@ checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -49,18 +54,18 @@ from lgp_minimal.store import artefact_key
 from lgp_minimal.trained_models import get_model
 from lgp_minimal.training_scheme import fit_reward, task_including_training
 
-CARTPOLE = "lgp/CartPole-v0"
-START = "upright"                  # the balance task
-STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps, 0.3 s of CartPole
+CARTPOLE, PENDULUM = "lgp/CartPole-v0", "lgp/Pendulum-v0"
+TASKS = {CARTPOLE: {"task": "balance", "start": "upright", "measure": "steps with the pole up"},
+         PENDULUM: {"task": "swing-up", "start": None, "measure": "return"}}
+STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.3 s of CartPole, 0.25 s of the Pendulum)
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
 HORIZON = 10                       # Fig. 5.20's prediction steps
-STATE_NAMES = ["x", "x_dot", "cos theta", "sin theta", "theta_dot"]
 
 
-def sizes(budget) -> dict:
+def sizes(budget, start=None) -> dict:
     """The loop's rounds and epochs per round (``recipes.scheme_config``); every lever trains
     rounds x epochs epochs."""
-    scheme = scheme_config(budget, START)
+    scheme = scheme_config(budget, start)
     return {"rounds": scheme.rounds, "epochs": scheme.epochs}
 
 
@@ -74,41 +79,52 @@ def levers() -> dict[str, dict]:
             "all three": {"changes": terms, "loop": True}}
 
 
-def lever_row(name: str, lever: dict, seed: int, budget, device, folder: Path) -> dict:
-    book = joint_recipe(CARTPOLE, budget, seed)
+def lever_row(env_id: str, name: str, lever: dict, seed: int, budget, device, folder: Path) -> dict:
+    task = TASKS[env_id]
+    book = joint_recipe(env_id, budget, seed)
     first = get_model(book, device=device, progress=False).model
     train, val, test = rollouts(book.config["data"], progress=False)
     base = training_config(book)
-    n = sizes(budget)
     joint = base.replace(**{k: (min(v, train.length) if k == "multistep" else v) for k, v in lever["changes"].items()})
-    config = cem_config(budget)
+    scheme = scheme_config(budget, task["start"])
     t0 = time.perf_counter()
     rounds = None
     if lever["loop"]:
-        scheme = scheme_config(budget, START)
-        out = task_including_training(CARTPOLE, train, val, joint, scheme, config, first=first, folder=folder,
+        out = task_including_training(env_id, train, val, joint, scheme, cem_config(budget), first=first, folder=folder,
                                       propagation=BOOK_PROPAGATION, device=device, progress=False)
         model, reward, rounds = out["model"], out["reward"], out["rounds"]
     else:
-        model, _ = train_joint(CARTPOLE, train, val, joint.replace(epochs=n["rounds"] * n["epochs"]),
+        model, _ = train_joint(env_id, train, val, joint.replace(epochs=scheme.rounds * scheme.epochs),
                                init_from=first, checkpoint=folder / "joint.pt", device=device, progress=False)
         reward = fit_reward(model, train, joint.seed)
     seconds = time.perf_counter() - t0
-    env = gymnasium.make(CARTPOLE)
-    runs = run_episodes(env, model, reward, budget, start=START, action_repeat=envs.system(CARTPOLE).action_repeat)
+    env = gymnasium.make(env_id)
+    runs = run_episodes(env, model, reward, budget, start=task["start"], action_repeat=envs.system(env_id).action_repeat)
     up = [steps_up(run) for run in runs]
+    returns = [float(r["return"]) for r in runs]
     image = latent_multistep_errors(model, test, min(HORIZON, test.length))["image_sse"]
     readout = relative_readout(model, train, test)
-    T = budget.control_steps
-    return {"quantity": f"CartPole balance from pixels, {name}, seed {seed}: steps with the pole up "
-                        f"(mean over {len(runs)} episodes, of {T})",
-            "value": float(np.mean(up)), "thesis": None,
-            "note": f"per episode {', '.join(map(str, up))}; read-out of theta_dot {readout[-1]:.2f}; image "
-                    f"error {image[0]:.1f} (1 step), {image[-1]:.1f} ({len(image)} steps); {seconds / 60:.1f} min",
-            "data": {"lever": name, "seed": seed, "steps_up": up, "returns": [float(r["return"]) for r in runs],
-                     "readout": dict(zip(STATE_NAMES, map(float, readout))),
-                     "image_sse": [float(v) for v in image], "train_seconds": seconds,
-                     "joint": joint.fields(), "rounds": rounds, "sizes": n}}
+    balance = task["task"] == "balance"
+    value = float(np.mean(up)) if balance else float(np.mean(returns))
+    per_episode = ", ".join(map(str, up)) if balance else ", ".join(f"{r:.1f}" for r in returns)
+    system = env_id.split("/")[-1].split("-")[0]
+    return {"quantity": f"{system} {task['task']} from pixels, {name}, seed {seed}: {task['measure']} "
+                        f"(mean over {len(runs)} episodes{f', of {budget.control_steps}' if balance else ''})",
+            "value": value, "thesis": None,
+            "note": f"per episode {per_episode}; velocity read-out {readout[-1]:.2f}; image error {image[0]:.1f} "
+                    f"(1 step), {image[-1]:.1f} ({len(image)} steps); {seconds / 60:.1f} min",
+            "data": {"env_id": env_id, "lever": name, "seed": seed, "steps_up": up, "returns": returns,
+                     "readout": [float(v) for v in readout], "image_sse": [float(v) for v in image],
+                     "train_seconds": seconds, "joint": joint.fields(), "rounds": rounds, "sizes": sizes(budget, task["start"])}}
+
+
+def row_key(env_id: str, name: str, seed: int, budget) -> str:
+    """A lever's row in the cache: the system and its task, the lever, the seed, the loop's sizes, the
+    book model it continues, the planner and the episodes."""
+    return artefact_key({"env_id": env_id, "task": TASKS[env_id], "lever": levers()[name], "seed": seed,
+                         "sizes": sizes(budget, TASKS[env_id]["start"]), "book": joint_recipe(env_id, budget, seed).key,
+                         "cem": cem_config(budget).fields(), "episodes": budget.control_episodes,
+                         "steps": budget.control_steps})
 
 
 def measure(budget) -> list[dict]:
@@ -117,21 +133,19 @@ def measure(budget) -> list[dict]:
     cache = cache_dir() / "experiments" / "task_including"
     rows = []
 
-    def row(name, seed):
-        lever = levers()[name]
-        key = artefact_key({"lever": lever, "seed": seed, "sizes": sizes(budget), "book": joint_recipe(
-            CARTPOLE, budget, seed).key, "cem": cem_config(budget).fields(), "episodes": budget.control_episodes,
-            "steps": budget.control_steps})
-        out = cached_row(cache, key, lambda: lever_row(name, lever, seed, budget, device, cache / key))
+    def row(env_id, name, seed):
+        key = row_key(env_id, name, seed, budget)
+        out = cached_row(cache, key, lambda: lever_row(env_id, name, levers()[name], seed, budget, device, cache / key))
         print(out["quantity"], out["value"], out["note"], flush=True)
         rows.append(out)
         return out
 
     first = budget.joint_seeds[0]
-    found = {name: row(name, first)["value"] for name in levers()}
-    best = max(reversed(list(found)), key=found.get)          # the last listed (all three) wins a tie
-    for seed in budget.joint_seeds[1:]:
-        row(best, seed)
+    for env_id in TASKS:
+        found = {name: row(env_id, name, first)["value"] for name in levers()}
+        best = max(reversed(list(found)), key=found.get)          # the last listed (all three) wins a tie
+        for seed in budget.joint_seeds[1:]:
+            row(env_id, best, seed)
     return rows
 
 

@@ -38,7 +38,7 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     reads is optional too: ``better`` ("lower" or "higher": which side of the thesis's value is
     better), ``tolerance``, ``criterion`` (the chapter's own rule, ``{"text": ..., "met": bool}``)
     and ``method_change`` (what the result needs beyond the thesis's method). A row's optional
-    ``data`` (a dict of numbers, strings and lists of them) is kept as it is, for a chapter that draws a record
+    ``data`` (a dict of numbers, strings, and lists and dicts of them) is kept as it is, for a chapter that draws a record
     (e.g. a curve over epochs) rather than printing its table.
     """
     clean = []
@@ -78,6 +78,8 @@ def _plain(v):
         return v
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
     try:
         return float(v)
     except (TypeError, ValueError):

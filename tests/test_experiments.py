@@ -160,10 +160,11 @@ def test_the_swing_up_study_returns_cached_rows_without_running_episodes(tmp_pat
 
 
 def test_a_record_row_keeps_lists_of_numbers_in_its_data(tmp_path):
-    save_result("lists", [{"quantity": "q", "value": 1, "data": {"returns": [1, 2.5], "first_up": [3, None]}}],
+    save_result("lists", [{"quantity": "q", "value": 1, "data": {"returns": [1, 2.5], "first_up": [3, None],
+                                                                 "cem": {"horizon": 20, "rounds": [{"round": 1}]}}}],
                 budget="ci", seed=0, wall_time_s=1.0, results_dir=tmp_path)
     data = load_record("lists", tmp_path)["rows"][0]["data"]
-    assert data == {"returns": [1.0, 2.5], "first_up": [3.0, None]}
+    assert data == {"returns": [1.0, 2.5], "first_up": [3.0, None], "cem": {"horizon": 20.0, "rounds": [{"round": 1.0}]}}
 
 
 def test_an_on_policy_agent_adds_its_episodes_to_the_evidence_and_the_reward_data(monkeypatch):
