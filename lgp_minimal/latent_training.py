@@ -261,11 +261,10 @@ def new_latent_model(env_id: str, action_dim: int, width: int, probabilistic: bo
     """An untrained latent model of ``env_id``'s latent size (its GP has no evidence yet);
     ``init_from``: an ``Autoencoder`` whose encoder and decoder weights it starts from (a warm start
     from Section 5.5, beyond the thesis; a Gaussian encoder's log-variance head is not copied into a
-    Dirac encoder), or a ``LatentGPDynamics`` (a round of ``training_scheme``), whose GP
-    reward model it also starts from (``train_joint`` gives it its GP hyperparameters with the
-    first evidence). ``inducing``: M > 0 makes its GP a
-    ``SparseGP`` with M inducing inputs, which start at k-means centres (seeded by ``seed``) of its
-    first evidence. ``reward_hidden`` > 0: a reward MLP with that many hidden units trained with it
+    Dirac encoder), or a ``LatentGPDynamics`` (a round of ``training_scheme``), whose reward model
+    it also starts from (``train_joint`` gives it that model's GP hyperparameters with the first
+    evidence). ``inducing``: M > 0 makes its GP a ``SparseGP`` with M inducing inputs, which start
+    at k-means centres (seeded by ``seed``) of its first evidence. ``reward_hidden`` > 0: a reward MLP with that many hidden units trained with it
     (``JointConfig.reward``)."""
     latent_dim = envs.system(env_id).latent_dim
     encoder = Encoder(latent_dim, probabilistic=probabilistic, width=width)

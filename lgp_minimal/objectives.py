@@ -22,6 +22,10 @@ every reported value (n = 24576 pixel values; it does not change any gradient).
   instead of the subset-of-data MLL (or, ``svgp_scale="batch"``, B/T of it: the weight of the
   thesis's III); the prediction term stays the exact GP's predictive from the batch's first half
   with the model's hyperparameters, so that the sparse model differs from the book's in III only.
+  Two more of the thesis's Chapter 6 proposals, each off by default: ``multistep > 0`` adds the
+  k-step term of :func:`multistep_log_likelihood` (windows of k steps predicted by the model's own
+  mean propagation, scored on the decoded images and on the encodings), and ``reward > 0`` the
+  reward model's Gaussian log-likelihood of the batch's rewards, its gradient reaching the encoder.
 - ``kl_objective``: Eq. (4.4.6) with the probabilistic encoder, plus the KL to N(0, I) of
   Section 4.4.1. The GP predictive p(s_t | s_{t-1}, a_{t-1}) needs evidence: half of the batch
   is the evidence (its sampled latents, gradients flowing through them) and the KL is taken on
