@@ -14,6 +14,10 @@ book's sizes and one change at a time, then the changes together:
 - "horizon 30": H = 30 (6 s ahead at the Acrobot's 0.2 s step instead of 4 s);
 - "20 iterations": I = 20.
 
+The Acrobot's registry entry declares the setting it plans with (``AcrobotEnv.planner``, read by
+``recipes.cem_config(budget, env_id)``); since that choice was made on these episodes, a last row
+runs it on as many new ones (seeds ``NEW_SEEDS`` on).
+
 For each setting it records the return (the DM-Control swing-up reward, at most 1 per step), how
 many episodes bring the tip within 30 degrees of upright (``agents.first_up``, both links), how
 many hold it there (at least 15 of the last 20 steps within 30 degrees) and the seconds per
@@ -40,6 +44,7 @@ ACROBOT = "lgp/Acrobot-v0"
 UP_DEGREES = 30.0                  # within this of upright counts as up (agents.first_up)
 HOLD_LAST, HOLD_MIN = 20, 15       # held: at least HOLD_MIN of the last HOLD_LAST steps up
 BOUND = envs.system(ACROBOT).max_torque
+NEW_SEEDS = 100                    # the declared planner's confirmation episodes: seeds 100, 101, ...
 
 
 def settings(budget) -> dict[str, dict]:
@@ -63,9 +68,9 @@ def held(run: dict) -> bool:
     return int((last < UP_DEGREES).sum()) >= HOLD_MIN
 
 
-def setting_row(name: str, config, env, budget) -> dict:
+def setting_row(name: str, config, env, budget, first_seed: int = 0) -> dict:
     runs = run_episodes(env, TrueDynamics(env), observed_reward(env), budget, config=config,
-                        propagation=BOOK_PROPAGATION)
+                        propagation=BOOK_PROPAGATION, first_seed=first_seed)
     mean, std, returns = returns_summary(runs)
     ups = [first_up(run, UP_DEGREES) for run in runs]
     holds = [held(run) for run in runs]
@@ -74,7 +79,7 @@ def setting_row(name: str, config, env, budget) -> dict:
             "value": int(sum(holds)), "thesis": None,
             "note": f"brought up in {sum(u is not None for u in ups)}; return {mean:.2f} +- {std:.2f} "
                     f"of at most {budget.control_steps}; {seconds:.2f} s per action",
-            "data": {"setting": name, "cem": config.fields(), "returns": returns.tolist(),
+            "data": {"setting": name, "cem": config.fields(), "first_seed": first_seed, "returns": returns.tolist(),
                      "return": mean, "return_std": std, "first_up": ups, "held": holds,
                      "up_steps": [int((np.abs(goal_angles(run)) < UP_DEGREES).sum()) for run in runs],
                      "seconds_per_action": seconds}}
@@ -85,11 +90,14 @@ def measure(budget) -> list[dict]:
     env = gymnasium.make(ACROBOT)
     cache = cache_dir() / "experiments" / "acrobot_planner"
     rows = []
-    for name, changes in settings(budget).items():
-        config = cem_config(budget).replace(**changes)
-        key = artefact_key({"setting": name, "cem": config.fields(), "steps": budget.control_steps,
-                            "episodes": budget.control_episodes})
-        row = cached_row(cache, key, lambda: setting_row(name, config, env, budget))
+    declared = f"the Acrobot's planner (AcrobotEnv.planner), new episodes (seeds {NEW_SEEDS} on)"
+    runs = [(name, cem_config(budget).replace(**changes), 0) for name, changes in settings(budget).items()]
+    runs.append((declared, cem_config(budget, ACROBOT), NEW_SEEDS))
+    for name, config, first_seed in runs:
+        spec = {"setting": name, "cem": config.fields(), "steps": budget.control_steps,
+                "episodes": budget.control_episodes}
+        key = artefact_key({**spec, "first_seed": first_seed} if first_seed else spec)
+        row = cached_row(cache, key, lambda: setting_row(name, config, env, budget, first_seed))
         print(row["quantity"], row["value"], row["note"], flush=True)
         rows.append(row)
     return rows

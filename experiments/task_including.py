@@ -90,7 +90,7 @@ def lever_row(env_id: str, name: str, lever: dict, seed: int, budget, device, fo
     t0 = time.perf_counter()
     rounds = None
     if lever["loop"]:
-        out = task_including_training(env_id, train, val, joint, scheme, cem_config(budget), first=first, folder=folder,
+        out = task_including_training(env_id, train, val, joint, scheme, cem_config(budget, env_id), first=first, folder=folder,
                                       propagation=BOOK_PROPAGATION, device=device, progress=False)
         model, reward, rounds = out["model"], out["reward"], out["rounds"]
     else:
@@ -123,7 +123,7 @@ def row_key(env_id: str, name: str, seed: int, budget) -> str:
     book model it continues, the planner and the episodes."""
     return artefact_key({"env_id": env_id, "task": TASKS[env_id], "lever": levers()[name], "seed": seed,
                          "sizes": sizes(budget, TASKS[env_id]["start"]), "book": joint_recipe(env_id, budget, seed).key,
-                         "cem": cem_config(budget).fields(), "episodes": budget.control_episodes,
+                         "cem": cem_config(budget, env_id).fields(), "episodes": budget.control_episodes,
                          "steps": budget.control_steps})
 
 

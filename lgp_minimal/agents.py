@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from . import envs
 from .budget import Budget
 from .control import MeanPropagation, mpc_episode, on_policy_mpc, train_reward_model
 from .data import Rollouts
@@ -39,17 +40,19 @@ BOOK_PROPAGATION = MeanPropagation(dtype=torch.float32)   # what the book's agen
 
 
 def run_episodes(env, model, reward, budget: Budget, episodes: int | None = None, *,
-                 config: CEMConfig | None = None, propagation=BOOK_PROPAGATION, **mpc_kwargs) -> list[dict]:
+                 config: CEMConfig | None = None, propagation=BOOK_PROPAGATION, first_seed: int = 0,
+                 **mpc_kwargs) -> list[dict]:
     """``episodes`` (default ``budget.control_episodes``) MPC episodes of ``budget.control_steps``
-    steps; episode e uses seed e. ``config``: the CEM sizes (default ``recipes.cem_config(budget)``);
-    ``propagation`` and ``mpc_kwargs`` go to ``control.mpc_episode``."""
+    steps; episode e uses seed ``first_seed`` + e (0 + e: the book's evaluation episodes). ``config``: the CEM sizes (default ``recipes.cem_config(budget,
+    env_id)``: the budget's, with the planner options ``env``'s system declares); ``propagation`` and
+    ``mpc_kwargs`` go to ``control.mpc_episode``."""
     count = budget.control_episodes if episodes is None else episodes
     if count < 1:
         raise ValueError(f"episodes must be at least 1, got {count}")
-    config = cem_config(budget) if config is None else config
+    config = cem_config(budget, envs.system(env).env_id) if config is None else config
     mpc_kwargs.setdefault("progress", False)
     return [mpc_episode(env, model, reward, budget.control_steps, config, propagation=propagation,
-                        seed=e, **mpc_kwargs) for e in range(count)]
+                        seed=first_seed + e, **mpc_kwargs) for e in range(count)]
 
 
 def returns_summary(runs: list[dict]) -> tuple[float, float, np.ndarray]:
@@ -174,7 +177,8 @@ def on_policy_agent(agent: LatentAgent, env, budget: Budget, rounds: int | None 
         fitted["reward"], fitted["history"] = train_reward_model(z, actions, rewards, seed=reward_seed)
         return fitted["reward"]
 
-    episodes = on_policy_mpc(env, model, agent.reward, rounds, budget.control_steps, cem_config(budget),
+    episodes = on_policy_mpc(env, model, agent.reward, rounds, budget.control_steps,
+                             cem_config(budget, envs.system(env).env_id),
                              refit_iterations=budget.dynamics_iterations, refit_reward=refit_reward,
                              seed=seed, progress=False, propagation=BOOK_PROPAGATION)
     obtained = dataclasses.replace(agent.obtained, model=model)

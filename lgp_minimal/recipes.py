@@ -170,10 +170,20 @@ def autoencoder_recipe(env_id: str, variant: str, budget: Budget, seed: int) -> 
     return Recipe(f"{_env_name(env_id)} {variant}, seed {seed}", "autoencoder", config)
 
 
-def cem_config(budget: Budget) -> CEMConfig:
-    """The CEM sizes of Section 4.7.3 (H, I, J, K) that the book's MPC plans with at ``budget``."""
-    return CEMConfig(horizon=budget.cem_horizon, iterations=budget.cem_iterations,
-                     candidates=budget.cem_candidates, elites=budget.cem_elites)
+def cem_config(budget: Budget, env_id: str | None = None) -> CEMConfig:
+    """The CEM sizes of Section 4.7.3 (H, I, J, K) that the book's MPC plans with at ``budget``;
+    with ``env_id``, also the planner options its system declares (``FrameEnv.planner``: none for
+    the thesis's two systems)."""
+    config = CEMConfig(horizon=budget.cem_horizon, iterations=budget.cem_iterations,
+                       candidates=budget.cem_candidates, elites=budget.cem_elites)
+    if env_id is None:
+        return config
+    planner = envs.system(env_id).planner
+    try:
+        return config.replace(**planner)
+    except TypeError as err:
+        raise ValueError(f"{envs.system(env_id).__name__}.planner {planner!r} names no CEMConfig option "
+                         f"({err}); its keys must be fields of lgp_minimal.planning.CEMConfig") from None
 
 
 SCHEME_EXPLORATION = 0.3             # PlaNet's action noise while collecting (Hafner et al., 2019)

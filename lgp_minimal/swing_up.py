@@ -153,11 +153,13 @@ def study_agents(budget: Budget) -> list[tuple[str, str, object, str]]:
     return refs + latent
 
 
-def row_key(agent: str, recipe, budget: Budget, reward_seed: int = 0, method: str | None = None) -> str:
-    """The cache key of an agent's row: its name and recipe, the CEM sizes, the episodes' number
-    and length, the reward model's seed, and for the on-policy agent its rounds and refit steps."""
+def row_key(agent: str, recipe, budget: Budget, reward_seed: int = 0, method: str | None = None,
+            env_id: str = PENDULUM) -> str:
+    """The cache key of an agent's row: its name and recipe, the CEM sizes (with ``env_id``'s
+    planner options), the episodes' number and length, the reward model's seed, and for the
+    on-policy agent its rounds and refit steps."""
     spec = {"agent": agent, "recipe": None if recipe is None else recipe.key,
-            "cem": cem_config(budget).fields(), "steps": budget.control_steps,
+            "cem": cem_config(budget, env_id).fields(), "steps": budget.control_steps,
             "episodes": budget.control_episodes, "reward_seed": reward_seed}
     if method == ON_POLICY:
         spec["on_policy"] = {"rounds": budget.on_policy_rounds, "refit": budget.dynamics_iterations}
@@ -219,7 +221,7 @@ def system_study(env_id: str, budget: Budget, device=None, cache: str | Path | N
     table = env_id.split("/")[-1].split("-")[0]
     rows = []
     for agent, role, recipe, method in system_agents(env_id, budget):
-        key = row_key(f"{env_id} {agent}", recipe, budget)
+        key = row_key(f"{env_id} {agent}", recipe, budget, env_id=env_id)
         row = judged_return(cached_row(cache, key, lambda: agent_row(agent, role, recipe, method, env, budget,
                                                                       device, 0, table=table, thesis_returns=None)))
         rows.append(row)

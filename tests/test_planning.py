@@ -97,3 +97,18 @@ def test_expected_saturating_reward_matches_monte_carlo():
     assert abs(value - r.mean()) < 4 * r.std() / 400_000**0.5
     at_mean = expected_saturating_reward(mean[None], torch.zeros(1, 3, 3, dtype=torch.float64), target, W)
     torch.testing.assert_close(at_mean[0], torch.exp(-0.5 * (mean - target) @ W @ (mean - target)))
+
+
+def test_a_system_s_declared_planner_options_reach_its_cem_config(monkeypatch):
+    from lgp_minimal import envs
+    from lgp_minimal.budget import get_budget
+    from lgp_minimal.recipes import cem_config
+    budget = get_budget("ci")
+    plain = cem_config(budget)
+    assert cem_config(budget, "lgp/Pendulum-v0") == plain                   # the thesis's systems: Algorithm 1
+    assert cem_config(budget, "lgp/Acrobot-v0") == plain.replace(**envs.AcrobotEnv.planner)
+    monkeypatch.setattr(envs.AcrobotEnv, "planner", {"initial_std": 0.5, "warm_start": True})
+    assert cem_config(budget, "lgp/Acrobot-v0").fields() == {**plain.fields(), "initial_std": 0.5, "warm_start": True}
+    monkeypatch.setattr(envs.AcrobotEnv, "planner", {"spread": 2.0})
+    with pytest.raises(ValueError, match="AcrobotEnv.planner .* names no CEMConfig option"):
+        cem_config(budget, "lgp/Acrobot-v0")

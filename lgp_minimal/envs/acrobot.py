@@ -86,6 +86,10 @@ class AcrobotEnv(FrameEnv):
     link_moi = 1.0                          # both links' moment of inertia
     max_vel_1, max_vel_2 = 4 * math.pi, 9 * math.pi
     max_torque = 2.0                        # Acrobot-v1: 1 (see the module docstring)
+    # CEM's first samples across the torque range, a warm start from the last plan and a 6 s
+    # look-ahead: of the settings experiments/acrobot_planner.py compares, the one whose simulator
+    # agent holds the arm up in every episode with the highest return (its record: chapter 6.3)
+    planner = {"initial_std": max_torque, "warm_start": True, "horizon": 30}
 
     def __init__(self, render_mode=None, mass_1=None, mass_2=None, invert_actions=False, frame_size=64):
         super().__init__(render_mode, frame_size)

@@ -18,6 +18,8 @@ and the registry (``lgp_minimal.envs``) branches on which system it is:
                         from ("AE" or "VAE", Section 5.7.1)
 ``states_kwargs``       the environment's settings for a model that needs no images (chapter 5.6's
                         GPs on physical states; default none)
+``planner``             the CEM options beyond Algorithm 1 its task needs (``planning.CEMConfig``
+                        fields, e.g. ``initial_std``; default none: the thesis's planner)
 ``observe(states)``     (..., P) -> (..., S) float32; ``unobserve`` the inverse
 ``render_states``       (B, P) -> (B, H, W, 3) uint8 frames
 ``model_step(s, a)``    one environment step of B observed states (B, S) and actions (B, 1) in torch
@@ -75,6 +77,7 @@ class FrameEnv(gymnasium.Env):
     task_start: str
     joint_autoencoder: str = "AE"
     states_kwargs: dict = {}
+    planner: dict = {}
 
     def __init__(self, render_mode, frame_size):
         if render_mode not in (None, "rgb_array"):
