@@ -26,6 +26,8 @@ def test_run_episodes_uses_the_budget_and_seeds_each_episode():
     assert len(runs) == 2 and all(len(r["actions"]) == 3 for r in runs)
     again = run_episodes(env, model, reward, budget, episodes=1)
     assert again[0]["return"] == runs[0]["return"]            # episode 0 has seed 0 every time
+    later = run_episodes(env, model, reward, budget, episodes=1, first_seed=1)
+    assert later[0]["return"] == runs[1]["return"]            # first_seed moves the seeds along
     mean, std, returns = returns_summary(runs)
     assert mean == pytest.approx(returns.mean()) and std == pytest.approx(returns.std())
     fewer = run_episodes(env, model, reward, budget, episodes=1, config=cem_config(budget).replace(candidates=7, elites=2))
