@@ -25,8 +25,8 @@ e, the book's CEM sizes, model steps of the system's action repeat): on CartPole
 the pole first leaves 0.5 rad of upright (``agents.steps_up``, as in ``cartpole_balance.py``), on
 the Pendulum the return; with the return, the read-out of every coordinate of the observed state
 from the latent state (Section 5.3, relative: 0 read off exactly, 1 no better than the mean), the
-image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's measure) and the training's
-seconds. The lever with the best value on the first seed (all three on a tie) is then run on every
+image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's measure) and the seconds of
+training (the epochs') and of collecting (the agent's planning). The lever with the best value on the first seed (all three on a tie) is then run on every
 other joint seed from that seed's book model, trained first where the store lacks it. Every seed
 run is a row.
 
@@ -37,7 +37,6 @@ checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import gymnasium
@@ -87,17 +86,17 @@ def lever_row(env_id: str, name: str, lever: dict, seed: int, budget, device, fo
     base = training_config(book)
     joint = base.replace(**{k: (min(v, train.length) if k == "multistep" else v) for k, v in lever["changes"].items()})
     scheme = scheme_config(budget, task["start"])
-    t0 = time.perf_counter()
     rounds = None
     if lever["loop"]:
         out = task_including_training(env_id, train, val, joint, scheme, cem_config(budget, env_id), first=first, folder=folder,
                                       propagation=BOOK_PROPAGATION, device=device, progress=False)
         model, reward, rounds = out["model"], out["reward"], out["rounds"]
+        seconds = sum(r["train_s"] + r["collect_s"] for r in rounds)           # training and collecting
     else:
-        model, _ = train_joint(env_id, train, val, joint.replace(epochs=scheme.rounds * scheme.epochs),
-                               init_from=first, checkpoint=folder / "joint.pt", device=device, progress=False)
+        model, history = train_joint(env_id, train, val, joint.replace(epochs=scheme.rounds * scheme.epochs),
+                                     init_from=first, checkpoint=folder / "joint.pt", device=device, progress=False)
         reward = fit_reward(model, train, joint.seed)
-    seconds = time.perf_counter() - t0
+        seconds = float(np.sum(history["epoch_time_s"]))             # as measured, also when resumed
     env = gymnasium.make(env_id)
     runs = run_episodes(env, model, reward, budget, start=task["start"], action_repeat=envs.system(env_id).action_repeat)
     up = [steps_up(run) for run in runs]

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import io
 import json
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -44,7 +43,7 @@ from .latent_training import JointConfig, train_joint
 from .planning import CEMConfig
 from .progress import tqdm
 
-EPISODE_KEYS = ("frames", "states", "actions", "rewards")     # what a round keeps of its episodes
+EPISODE_KEYS = ("frames", "states", "actions", "rewards", "plan_time_s")   # what a round keeps of its episodes
 ID_STRIDE = 100_000                                           # rollout ids of round r from r * ID_STRIDE
 
 
@@ -103,7 +102,7 @@ def _load_episodes(path: Path, count: int, settings: str) -> list[dict]:
         if "settings" not in f.files or str(f["settings"]) != settings:
             raise ValueError(f"{path} holds episodes collected with other settings or by another agent; "
                              f"delete it (or give another folder) to collect them again")
-        return [{k: f[f"{k}_{e}"] for k in EPISODE_KEYS} for e in range(count)]
+        return [{k: f[f"{k}_{e}"] for k in EPISODE_KEYS if f"{k}_{e}" in f.files} for e in range(count)]
 
 
 def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: JointConfig,
@@ -122,8 +121,10 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
         folder: where each round keeps its episodes and checkpoint (None: nothing kept).
         propagation: how plans are scored (``control.mpc_episode``'s; default mean propagation).
     Returns a dict: ``model`` and ``reward`` (the last round's agent), ``data`` (all training
-    sequences), ``rounds`` (per round: episodes' returns, sequences, seconds of collecting and of
-    training, the training's best epoch) and ``episodes`` (per round, what was collected).
+    sequences), ``rounds`` (per round: the episodes' returns, the sequences, the seconds of
+    planning the episodes and of the training's epochs, as measured when they ran, also for a
+    round read back, and the training's best epoch) and ``episodes`` (per round, what was
+    collected).
     """
     if not isinstance(scheme, SchemeConfig):
         raise TypeError(f"scheme must be a SchemeConfig, got {type(scheme).__name__}")
@@ -137,22 +138,20 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
     checkpoint = lambda name: None if folder is None else folder / name
-    t0 = time.perf_counter()
     if first is None:
         model, history = train_joint(env_id, train, val, joint, init_from=init_from, device=device,
                                      checkpoint=checkpoint("round-0.pt"), progress=progress)
-        best = int(history["best_epoch"])
+        best, seconds = int(history["best_epoch"]), float(np.sum(history["epoch_time_s"]))
     else:
-        model, best = first, None
+        model, best, seconds = first, None, 0.0
     reward = fit_reward(model, train, joint.seed)
     rounds = [{"round": 0, "sequences": int(train.n_rollouts), "returns": [], "collect_s": 0.0,
-               "train_s": time.perf_counter() - t0, "best_epoch": best}]
+               "train_s": seconds, "best_epoch": best}]
     episodes_by_round = [[]]
     data = train
     env = gymnasium.make(env_id)
     start = system.task_start if scheme.start is None else scheme.start
     for r in tqdm(range(1, scheme.rounds + 1), desc="rounds", disable=not progress, leave=False):
-        t0 = time.perf_counter()
         path = checkpoint(f"round-{r}-episodes.npz")
         settings = json.dumps({"scheme": scheme.fields(), "cem": cem.fields(), "round": r, "env_id": env_id,
                                "model": state_fingerprint(model), "reward": state_fingerprint(reward)},
@@ -166,15 +165,14 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
                         for e in range(scheme.episodes)]
             if path is not None:
                 _save_episodes(path, episodes, settings)
-        collect_s = time.perf_counter() - t0
+        collect_s = float(sum(np.sum(e.get("plan_time_s", 0.0)) for e in episodes))  # planning, also when read back
         data = concatenate(data, episode_sequences(env_id, episodes, train.length, train, r * ID_STRIDE))
-        t0 = time.perf_counter()
         model, history = train_joint(env_id, data, val, joint.replace(epochs=scheme.epochs), init_from=model,
                                      checkpoint=checkpoint(f"round-{r}.pt"), device=device, progress=progress)
         reward = fit_reward(model, data, joint.seed)
         rounds.append({"round": r, "sequences": int(data.n_rollouts),
                        "returns": [float(np.sum(e["rewards"])) for e in episodes], "collect_s": collect_s,
-                       "train_s": time.perf_counter() - t0, "best_epoch": int(history["best_epoch"])})
+                       "train_s": float(np.sum(history["epoch_time_s"])), "best_epoch": int(history["best_epoch"])})
         episodes_by_round.append(episodes)
         if folder is not None:
             atomic_write(folder / "rounds.json", json.dumps(rounds, indent=1).encode())
