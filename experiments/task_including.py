@@ -26,9 +26,10 @@ the pole first leaves 0.5 rad of upright (``agents.steps_up``, as in ``cartpole_
 the Pendulum the return; with the return, the read-out of every coordinate of the observed state
 from the latent state (Section 5.3, relative: 0 read off exactly, 1 no better than the mean), the
 image error 1 and 10 steps ahead on the test sequences (Fig. 5.20's measure) and the seconds of
-training (the epochs') and of collecting (the agent's planning). The lever with the best value on the first seed (all three on a tie) is then run on every
-other joint seed from that seed's book model, trained first where the store lacks it. Every seed
-run is a row.
+training (the epochs') and of collecting (the agent's planning). ``PLAN`` says which levers each
+system's record runs on the first joint seed, and on how many joint seeds the best of them (the
+last listed on a tie) then runs, each from that seed's book model (trained first where the store
+lacks it). Every seed run is a row.
 
 Writes ``experiments/results/task_including.json``, which chapter 6.3 renders; rows and
 checkpoints are kept in ``~/.cache/lgp/experiments/task_including/`` as they are finished.
@@ -56,6 +57,13 @@ from lgp_minimal.training_scheme import fit_reward, task_including_training
 CARTPOLE, PENDULUM = "lgp/CartPole-v0", "lgp/Pendulum-v0"
 TASKS = {CARTPOLE: {"task": "balance", "start": "upright", "measure": "steps with the pole up"},
          PENDULUM: {"task": "swing-up", "start": None, "measure": "return"}}
+# what the record runs per system: the levers on the first joint seed, and on how many joint seeds
+# (the first included) the best of them runs; at cpu each row costs 15-30 min on one core, so the
+# record's plan is what one session's two cores could compute (the thesis's protocol would be every
+# lever on every seed: raise the counts and rerun, the rows already computed are read from the cache)
+PLAN = {CARTPOLE: {"levers": ("more epochs", "multi-step term", "reward trained jointly", "the agent's data",
+                              "all three"), "best_on_seeds": 1},
+        PENDULUM: {"levers": ("more epochs", "all three", "the agent's data"), "best_on_seeds": 1}}
 STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.3 s of CartPole, 0.25 s of the Pendulum)
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
 HORIZON = 10                       # Fig. 5.20's prediction steps
@@ -140,10 +148,10 @@ def measure(budget) -> list[dict]:
         return out
 
     first = budget.joint_seeds[0]
-    for env_id in TASKS:
-        found = {name: row(env_id, name, first)["value"] for name in levers()}
-        best = max(reversed(list(found)), key=found.get)          # the last listed (all three) wins a tie
-        for seed in budget.joint_seeds[1:]:
+    for env_id, plan in PLAN.items():
+        found = {name: row(env_id, name, first)["value"] for name in plan["levers"]}
+        best = max(reversed(list(found)), key=found.get)          # the last listed wins a tie
+        for seed in budget.joint_seeds[1:plan["best_on_seeds"]]:
             row(env_id, best, seed)
     return rows
 
