@@ -86,8 +86,8 @@ def levers() -> dict[str, dict]:
             "all three": {"changes": terms, "loop": True}}
 
 
-def lever_row(env_id: str, name: str, lever: dict, seed: int, budget, device, folder: Path) -> dict:
-    task = TASKS[env_id]
+def lever_row(env_id: str, name: str, seed: int, budget, device, folder: Path) -> dict:
+    task, lever = TASKS[env_id], levers()[name]
     book = joint_recipe(env_id, budget, seed)
     first = get_model(book, device=device, progress=False).model
     train, val, test = rollouts(book.config["data"], progress=False)
@@ -142,7 +142,7 @@ def measure(budget) -> list[dict]:
 
     def row(env_id, name, seed):
         key = row_key(env_id, name, seed, budget)
-        out = cached_row(cache, key, lambda: lever_row(env_id, name, levers()[name], seed, budget, device, cache / key))
+        out = cached_row(cache, key, lambda: lever_row(env_id, name, seed, budget, device, cache / key))
         print(out["quantity"], out["value"], out["note"], flush=True)
         rows.append(out)
         return out

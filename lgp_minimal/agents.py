@@ -43,9 +43,10 @@ def run_episodes(env, model, reward, budget: Budget, episodes: int | None = None
                  config: CEMConfig | None = None, propagation=BOOK_PROPAGATION, first_seed: int = 0,
                  **mpc_kwargs) -> list[dict]:
     """``episodes`` (default ``budget.control_episodes``) MPC episodes of ``budget.control_steps``
-    steps; episode e uses seed ``first_seed`` + e (0 + e: the book's evaluation episodes). ``config``: the CEM sizes (default ``recipes.cem_config(budget,
-    env_id)``: the budget's, with the planner options ``env``'s system declares); ``propagation`` and
-    ``mpc_kwargs`` go to ``control.mpc_episode``."""
+    steps; episode e uses seed ``first_seed`` + e (0 + e: the book's evaluation episodes).
+    ``config``: the CEM sizes (default ``recipes.cem_config(budget, env_id)``: the budget's, with
+    the planner options ``env``'s system declares); ``propagation`` and ``mpc_kwargs`` go to
+    ``control.mpc_episode``."""
     count = budget.control_episodes if episodes is None else episodes
     if count < 1:
         raise ValueError(f"episodes must be at least 1, got {count}")

@@ -211,7 +211,7 @@ def mpc_episode(env, model, reward, steps: int, config: CEMConfig, *, propagatio
         raise ValueError(f"steps and action_repeat must be integers >= 1, got {steps}, {action_repeat}")
     if not (isinstance(action_noise, (int, float)) and np.isfinite(action_noise) and action_noise >= 0):
         raise ValueError(f"action_noise must be a number >= 0 (a fraction of the action bound), got {action_noise!r}")
-    noise = np.random.default_rng([seed, 7919])
+    noise = np.random.default_rng([seed, 7919]) if action_noise else None      # exploration's own stream
     base = envs.unwrap(env)
     start = base.task_start if start is None else start
     low, high = float(base.action_space.low[0]), float(base.action_space.high[0])

@@ -178,11 +178,11 @@ def cem_config(budget: Budget, env_id: str | None = None) -> CEMConfig:
                        candidates=budget.cem_candidates, elites=budget.cem_elites)
     if env_id is None:
         return config
-    planner = envs.system(env_id).planner
+    system = envs.system(env_id)
     try:
-        return config.replace(**planner)
+        return config.replace(**system.planner)
     except TypeError as err:
-        raise ValueError(f"{envs.system(env_id).__name__}.planner {planner!r} names no CEMConfig option "
+        raise ValueError(f"{system.__name__}.planner {system.planner!r} names no CEMConfig option "
                          f"({err}); its keys must be fields of lgp_minimal.planning.CEMConfig") from None
 
 
