@@ -7,9 +7,10 @@ chapter map):
   (their frozen fitted state), ``moment_matching``, ``propagation``, ``nets``, ``autoencoders``,
   ``objectives``, ``metrics``;
 - models: ``dynamics`` (GP dynamics on states), ``latent_model`` (encoder, latent GP dynamics,
-  decoder), ``latent_training``, ``representation``, ``true_dynamics``;
+  decoder), ``joint_config``, ``latent_training``, ``representation``, ``true_dynamics``;
 - planning: ``planning`` (CEM), ``control`` (reward model, MPC), ``agents``, ``swing_up`` and
-  ``transfer`` (the studies of Sections 5.8 and 5.9, and of any registered system);
+  ``transfer`` (the studies of Sections 5.8 and 5.9, and of any registered system),
+  ``training_scheme`` (the task-including loop of Chapter 6);
 - world: ``envs`` (the systems and their registry), ``rendering``, ``data``;
 - artefacts: ``budget``, ``recipes`` (a budget's models and settings), ``trained_models``,
   ``model_kinds`` (how each kind of recipe trains and loads), ``stored_form``, ``store``,

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from . import envs, store
 from .budget import Budget
 from .data import DATA_VERSION, Rollouts, collect_rollouts
-from .latent_training import JointConfig
+from .joint_config import JointConfig
 from .planning import CEMConfig
 from .training_scheme import SchemeConfig
 from .priors import LENGTHSCALE_PRIOR, OUTPUTSCALE_PRIOR

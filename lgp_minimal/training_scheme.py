@@ -39,7 +39,8 @@ from .control import mpc_episode, train_reward_model
 from .data import Rollouts, concatenate, episode_sequences
 from .files import atomic_write
 from .latent_model import LatentGPDynamics
-from .latent_training import JointConfig, train_joint
+from .joint_config import JointConfig
+from .latent_training import train_joint
 from .planning import CEMConfig
 from .progress import tqdm
 
