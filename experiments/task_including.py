@@ -63,7 +63,7 @@ TASKS = {CARTPOLE: {"task": "balance", "start": "upright", "measure": "steps wit
 # lever on every seed: raise the counts and rerun, the rows already computed are read from the cache)
 PLAN = {CARTPOLE: {"levers": ("more epochs", "multi-step term", "reward trained jointly", "the agent's data",
                               "all three"), "best_on_seeds": 1},
-        PENDULUM: {"levers": ("more epochs", "all three", "the agent's data"), "best_on_seeds": 1}}
+        PENDULUM: {"levers": ("more epochs", "all three", "the agent's data"), "best_on_seeds": 3}}
 STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.3 s of CartPole, 0.25 s of the Pendulum)
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
 HORIZON = 10                       # Fig. 5.20's prediction steps
