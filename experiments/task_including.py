@@ -18,7 +18,14 @@ training alone is one of the rows), with one change:
 - "the agent's data": the task-including loop (``training_scheme.task_including_training``) with
   the rounds of ``recipes.scheme_config``: one MPC episode from the task's start with exploration
   noise 0.3 (PlaNet's), added to the sequences, then the round's epochs on all of them;
-- "all three": the loop with both terms.
+- "all three": the loop with both terms;
+- "PlaNet's action repeat" (CartPole): a joint model of the book's recipe (seed, warm start,
+  prediction term, epochs) trained from the start on sequences whose model step repeats each
+  action ``PLANET_REPEAT`` times (PlaNet's on cartpole) instead of the system's 3, so that the two
+  frames of an observation lie 0.16 s apart instead of 0.06 s; then, like every row, the rounds'
+  epochs more. It changes the setup as well as the training: its episodes plan and act at that
+  step, so their 100 model steps span 16 s of balancing instead of 6 s;
+- "PlaNet's action repeat, all three": that model continued with the loop and both terms.
 
 Each lever is judged on ``control_episodes`` episodes from the task's start (episode e with seed
 e, the book's CEM sizes, model steps of the system's action repeat): on CartPole the steps until
@@ -44,11 +51,11 @@ import gymnasium
 import numpy as np
 import torch
 
-from lgp_minimal import envs, get_device
+from lgp_minimal import get_device
 from lgp_minimal.agents import BOOK_PROPAGATION, relative_readout, run_episodes, steps_up
 from lgp_minimal.data import cache_dir
 from lgp_minimal.latent_training import latent_multistep_errors, train_joint
-from lgp_minimal.recipes import cem_config, joint_recipe, rollouts, scheme_config, training_config
+from lgp_minimal.recipes import Recipe, cem_config, joint_recipe, rollouts, scheme_config, training_config
 from lgp_minimal.results import cached_row, run_experiment
 from lgp_minimal.store import artefact_key
 from lgp_minimal.trained_models import get_model
@@ -62,11 +69,13 @@ TASKS = {CARTPOLE: {"task": "balance", "start": "upright", "measure": "steps wit
 # record's plan is what one session's two cores could compute (the thesis's protocol would be every
 # lever on every seed: raise the counts and rerun, the rows already computed are read from the cache)
 PLAN = {CARTPOLE: {"levers": ("more epochs", "multi-step term", "reward trained jointly", "the agent's data",
-                              "all three"), "best_on_seeds": 1},
+                              "all three", "PlaNet's action repeat", "PlaNet's action repeat, all three"),
+                   "best_on_seeds": 1},
         PENDULUM: {"levers": ("more epochs", "all three", "the agent's data"), "best_on_seeds": 3}}
 STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.3 s of CartPole, 0.25 s of the Pendulum)
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
 HORIZON = 10                       # Fig. 5.20's prediction steps
+PLANET_REPEAT = 8                  # PlaNet's action repeat on cartpole: one model step 8 x 0.02 s
 
 
 def sizes(budget, start=None) -> dict:
@@ -77,19 +86,35 @@ def sizes(budget, start=None) -> dict:
 
 
 def levers() -> dict[str, dict]:
-    """Each lever: the changes to the joint settings and whether it runs the loop."""
+    """Each lever: the changes to the joint settings, whether it runs the loop, and (where it has
+    them) the changes to the random sequences' collection (``data``), which train its own model."""
     terms = {"multistep": STEPS_AHEAD, "reward": REWARD_WEIGHT}
+    planet = {"action_repeat": PLANET_REPEAT}
     return {"more epochs": {"changes": {}, "loop": False},
             "multi-step term": {"changes": {"multistep": STEPS_AHEAD}, "loop": False},
             "reward trained jointly": {"changes": {"reward": REWARD_WEIGHT}, "loop": False},
             "the agent's data": {"changes": {}, "loop": True},
-            "all three": {"changes": terms, "loop": True}}
+            "all three": {"changes": terms, "loop": True},
+            "PlaNet's action repeat": {"changes": {}, "loop": False, "data": planet},
+            "PlaNet's action repeat, all three": {"changes": terms, "loop": True, "data": planet}}
+
+
+def base_recipe(env_id: str, name: str, budget, seed: int) -> Recipe:
+    """The joint model a lever starts from: the book's of ``seed``, or, for a lever with its own
+    data, the book's recipe on those sequences (trained on first use, then read from the cache)."""
+    book, data = joint_recipe(env_id, budget, seed), levers()[name].get("data", {})
+    if not data:
+        return book
+    label = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in data.items())
+    return Recipe(f"{book.name}, {label}", "joint", {**book.config, "data": {**book.config["data"], **data}},
+                  book.init_from)
 
 
 def lever_row(env_id: str, name: str, seed: int, budget, device, folder: Path) -> dict:
     task, lever = TASKS[env_id], levers()[name]
-    book = joint_recipe(env_id, budget, seed)
+    book = base_recipe(env_id, name, budget, seed)
     first = get_model(book, device=device, progress=False).model
+    repeat = book.config["data"]["action_repeat"]
     train, val, test = rollouts(book.config["data"], progress=False)
     base = training_config(book)
     joint = base.replace(**{k: (min(v, train.length) if k == "multistep" else v) for k, v in lever["changes"].items()})
@@ -106,7 +131,7 @@ def lever_row(env_id: str, name: str, seed: int, budget, device, folder: Path) -
         reward = fit_reward(model, train, joint.seed)
         seconds = float(np.sum(history["epoch_time_s"]))             # as measured, also when resumed
     env = gymnasium.make(env_id)
-    runs = run_episodes(env, model, reward, budget, start=task["start"], action_repeat=envs.system(env_id).action_repeat)
+    runs = run_episodes(env, model, reward, budget, start=task["start"], action_repeat=repeat)
     up = [steps_up(run) for run in runs]
     returns = [float(r["return"]) for r in runs]
     image = latent_multistep_errors(model, test, min(HORIZON, test.length))["image_sse"]
@@ -129,7 +154,7 @@ def row_key(env_id: str, name: str, seed: int, budget) -> str:
     """A lever's row in the cache: the system and its task, the lever, the seed, the loop's sizes, the
     book model it continues, the planner and the episodes."""
     return artefact_key({"env_id": env_id, "task": TASKS[env_id], "lever": levers()[name], "seed": seed,
-                         "sizes": sizes(budget, TASKS[env_id]["start"]), "book": joint_recipe(env_id, budget, seed).key,
+                         "sizes": sizes(budget, TASKS[env_id]["start"]), "book": base_recipe(env_id, name, budget, seed).key,
                          "cem": cem_config(budget, env_id).fields(), "episodes": budget.control_episodes,
                          "steps": budget.control_steps})
 

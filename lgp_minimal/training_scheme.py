@@ -19,9 +19,10 @@ follows that loop for the latent GP dynamics model:
               4. fit the reward MLP again on the encodings of all the sequences (unless it is
                  trained jointly).
 
-Nothing in it depends on the system: the environment's ``action_repeat`` and ``task_start`` come
-from its registry entry (``envs.system``). Each round keeps its episodes and its training
-checkpoint in ``folder``, so an interrupted run resumes where it stopped.
+Nothing in it depends on the system: the episodes' start is the system's ``task_start`` (its
+registry entry, ``envs.system``) and their action repeat the one the random sequences were
+collected at (so every transition in the data spans one model time step). Each round keeps its
+episodes and its training checkpoint in ``folder``, so an interrupted run resumes where it stopped.
 """
 from __future__ import annotations
 
@@ -115,6 +116,8 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
     Args:
         env_id: a registered system. train, val: its random sequences (``recipes.joint_data``);
             the agent's episodes join ``train``, ``val`` stays the random validation sequences.
+            The episodes repeat each action as ``train`` was collected (its ``config``'s
+            ``action_repeat``; the system's where ``train`` does not say).
         joint: the model's settings for round 0; rounds 1.. use them with ``scheme.epochs``.
         scheme: the loop's settings. cem: the planner's sizes (``recipes.cem_config(budget)``).
         first: a trained joint model to start from instead of training round 0 (e.g. the book's
@@ -135,6 +138,7 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
         raise ValueError(f"SchemeConfig.steps ({scheme.steps}) must be at least the sequences' length "
                          f"({train.length}): each episode joins the data as sequences of that length")
     system = envs.system(env_id)
+    repeat = int(train.config.get("action_repeat", system.action_repeat))    # the data's model time step
     folder = None if folder is None else Path(folder)
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
@@ -161,7 +165,7 @@ def task_including_training(env_id: str, train: Rollouts, val: Rollouts, joint: 
             episodes = _load_episodes(path, scheme.episodes, settings)
         else:
             episodes = [mpc_episode(env, model, reward, scheme.steps, cem, propagation=propagation,
-                                    start=start, seed=1000 * r + e, action_repeat=system.action_repeat,
+                                    start=start, seed=1000 * r + e, action_repeat=repeat,
                                     action_noise=scheme.exploration, progress=False)
                         for e in range(scheme.episodes)]
             if path is not None:

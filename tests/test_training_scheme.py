@@ -69,3 +69,18 @@ def test_a_round_collects_with_the_agent_trains_on_all_data_and_resumes(sequence
         task_including_training(PENDULUM, train, val, joint, SchemeConfig(rounds=1, steps=7), cem)
     with pytest.raises(TypeError, match="scheme must be a SchemeConfig"):
         task_including_training(PENDULUM, train, val, joint, {"rounds": 1}, cem)
+
+
+def test_the_agent_acts_at_the_time_step_of_the_random_sequences(tmp_path):
+    import gymnasium
+    train, val = collect_rollouts(PENDULUM, 4, 8, seed=5, action_repeat=2, cache=False, progress=False).split(3, 1)
+    joint = JointConfig(epochs=1, batch_size=16, evidence=16, width=4, seed=0)
+    scheme = SchemeConfig(rounds=1, episodes=1, steps=8, epochs=1, exploration=0.0)
+    cem = CEMConfig(horizon=2, iterations=1, candidates=4, elites=2)
+    episode = task_including_training(PENDULUM, train, val, joint, scheme, cem, progress=False)["episodes"][1][0]
+    env = gymnasium.make(PENDULUM)
+    env.reset(seed=0)
+    env.unwrapped.state = np.array(episode["states"][0], dtype=float)
+    for _ in range(2):                                              # one model step: the action twice
+        env.step(episode["actions"][0])
+    np.testing.assert_allclose(env.unwrapped.state, episode["states"][1], rtol=1e-6, atol=1e-8)
