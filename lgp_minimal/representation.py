@@ -67,6 +67,16 @@ def collect_representation_data(env_id: str, train: int, val: int, test: int, le
     return RepresentationData(*rollouts.split(train, val, test))
 
 
+LEFT_MEAN_IMAGE = 0.8      # a model has left the mean image below this fraction of its error
+
+
+def at_mean_image(reconstruction: float, baseline: float) -> bool:
+    """Whether a reconstruction error sits at the mean image's (``baseline``,
+    :func:`mean_image_error`): not below ``LEFT_MEAN_IMAGE`` times it. Such a model has collapsed
+    onto drawing the mean training image, whatever its error beside another's."""
+    return not reconstruction < LEFT_MEAN_IMAGE * baseline
+
+
 def mean_image_error(data: RepresentationData) -> float:
     """The reconstruction error (Section 5.3) of drawing every test observation as the mean
     training image: what a model that has learned nothing of the scene's moving parts scores."""

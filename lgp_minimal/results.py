@@ -37,7 +37,10 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
     command, code version and machine of an experiment) is stored as given. What :func:`verdict`
     reads is optional too: ``better`` ("lower" or "higher": which side of the thesis's value is
     better), ``tolerance``, ``criterion`` (the chapter's own rule, ``{"text": ..., "met": bool}``)
-    and ``method_change`` (what the result needs beyond the thesis's method). A row's optional
+    ``method_change`` (what the result needs beyond the thesis's method), ``collapsed`` (how the
+    model failed where its number could read as a success, e.g. "draws the mean image") and
+    ``not_compared`` (why a value beside the thesis's is not a result of it, e.g. a cost on other
+    hardware). A row's optional
     ``data`` (a dict of numbers, strings, and lists and dicts of them) is kept as it is, for a chapter that draws a record
     (e.g. a curve over epochs) rather than printing its table.
     """
@@ -57,10 +60,14 @@ def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_
         if rule is not None and not (isinstance(rule, dict) and isinstance(rule.get("text"), str)
                                      and isinstance(rule.get("met"), bool)):
             raise ValueError(f"a row's 'criterion' is {{'text': str, 'met': bool}}, got {rule!r} ({row['quantity']})")
+        for k in ("collapsed", "not_compared"):
+            if row.get(k) is not None and not (isinstance(row[k], str) and row[k]):
+                raise ValueError(f"a row's {k!r} is a non-empty text saying why, got {row[k]!r} ({row['quantity']})")
         clean.append({"quantity": str(row["quantity"]), "value": _plain(row["value"]),
                       "thesis": _plain(row.get("thesis")), "note": str(row.get("note", "")),
                       **({"tolerance": float(row["tolerance"])} if row.get("tolerance") is not None else {}),
-                      **{k: row[k] for k in ("better", "criterion") if row.get(k) is not None},
+                      **{k: row[k] for k in ("better", "criterion", "collapsed", "not_compared")
+                         if row.get(k) is not None},
                       **({"method_change": str(row["method_change"])} if row.get("method_change") else {}),
                       **({"data": {str(k): _plain(v) for k, v in row["data"].items()}} if row.get("data") else {})})
     folder = Path(results_dir) if results_dir is not None else default_results_dir()
@@ -93,6 +100,11 @@ def verdict(row: dict, budget: str) -> str:
     """Whether a recorded row reproduces the thesis's value.
 
     - "no thesis value"; at the ``ci`` budget (a smoke test) "ci: not compared";
+    - a row whose value is not a result of the thesis's kind (its ``not_compared``: e.g. a cost on
+      other hardware) "not compared (<why>)";
+    - a row whose model ``collapsed`` "collapsed (<how>)": never "reproduced", and never "better",
+      however its number compares (a VAE that draws the mean image can have a lower error than
+      the thesis's);
     - a row with the chapter's own ``criterion`` ({"text", "met"}, e.g. "within 5 % of the
       physical GP") is judged by it: "reproduced (<text>)" or "not reproduced (<text>)";
     - text values must match: "reproduced" or "not reproduced";
@@ -107,6 +119,10 @@ def verdict(row: dict, budget: str) -> str:
         return "no thesis value"
     if budget == "ci":
         return "ci: not compared"
+    if row.get("not_compared"):
+        return f"not compared ({row['not_compared']})"
+    if row.get("collapsed"):
+        return f"collapsed ({row['collapsed']})"
     changed = f"; with {row['method_change']}" if row.get("method_change") else ""
     rule = row.get("criterion")
     if rule is not None:

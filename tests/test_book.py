@@ -178,6 +178,15 @@ def test_verdicts_beside_the_thesis():
     assert verdict({"value": -355.6, "thesis": -348.91, "criterion": rule}, "cpu") == f"not reproduced ({rule['text']})"
     assert verdict({"value": "holds", "thesis": "holds", "method_change": "the prediction term"}, "cpu") == \
         "reproduced; with the prediction term"
+    # a collapsed model is never reproduced nor better, whatever its number; a cost is not a result
+    mean_image = {"value": 19.77, "thesis": 60.5, "better": "lower", "collapsed": "draws the mean image"}
+    assert verdict(mean_image, "cpu") == "collapsed (draws the mean image)"
+    assert verdict({**mean_image, "collapsed": None}, "cpu") == "reproduced (better: -67%)"
+    cost = {"value": 12.0, "thesis": 900.0, "better": "lower", "not_compared": "a cost: this CPU, the thesis's GPU"}
+    assert verdict(cost, "cpu") == "not compared (a cost: this CPU, the thesis's GPU)"
+    from lgp_minimal.results import save_result
+    with pytest.raises(ValueError, match="'collapsed' is a non-empty text"):
+        save_result("x", [{**mean_image, "quantity": "q", "collapsed": True}], budget="cpu", seed=0, wall_time_s=0)
 
 
 def test_progress_text_keeps_each_bars_last_state():
