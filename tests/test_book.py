@@ -141,15 +141,18 @@ def test_the_site_links_chapters_captions_figures_and_flags_a_failed_chapter():
         "as chapter [5.6](05_6_gp_dynamics_on_states.ipynb) shows (`chapter 5.6`, $chapter 5.6$); chapter 5.8 "
         "is this one; Chapter 6; chapter 9.1")
     assert link_chapters("## chapter 5.6", stems) == "## chapter 5.6"
-    assert figure_caption('fig.suptitle(f"Errors over {H} steps")  # Fig. 5.9') == \
-        "Errors over ... steps (cf. the thesis's Fig. 5.9)"
+    # a caption names the thesis figure a cell's one image reproduces, never its run's values
+    assert figure_caption('fig.suptitle(f"Errors over {H} steps")  # Fig. 5.9') == "Cf. the thesis's Fig. 5.9."
     assert figure_caption("plt.plot(x)") is None
-    # a cell that draws two of the thesis's figures is captioned with both, not the first twice
-    two = ('ax.set_title("true rewards")\nfig.suptitle(f"Fig. 5.24: rewards (seed {s})")\n'
-           'ax.set_title(f"Fig. 5.26a: plans and the trajectory, return {r:.1f}")\n'
-           'fig.suptitle(f"Fig. 5.26b: the rollout at every 4th step up to t = {t}")')
-    assert figure_caption(two) == ("Fig. 5.24: rewards (seed ...); Fig. 5.26a: plans and the trajectory; "
-                                   "Fig. 5.26b: the rollout at every 4th step")
+    assert figure_caption('fig.suptitle("Fig. 5.10: rollouts")', images=2) is None   # one caption under two images
+    # the figures its titles name, not the first one its text mentions
+    two = ('# the true state space of Fig. 5.2 beside the latents\nax.set_title("true rewards")\n'
+           'fig.suptitle(f"Fig. 5.24: rewards (seed {s})")\n'
+           'ax.set_title(f"Fig. 5.26a: plans and the trajectory, return {r:.1f}")')
+    assert figure_caption(two) == "Cf. the thesis's Fig. 5.24; Fig. 5.26a."
+    assert figure_caption('ax.set_title(f"latents at epoch {e}")  # Figs. 5.4 and 5.5') == \
+        "Cf. the thesis's Figs. 5.4 and 5.5."
+    assert figure_caption('ax.set_title(f"latents at epoch {e}")  # cf. Fig. 5.2 and Fig. 5.4') is None
     status = "FAILED: cell 12 ('run_episodes(agents, 8)'): KeyboardInterrupt: "
     assert build_status(status) == "failed at cell 12 (KeyboardInterrupt)" and build_status("ok") == "ok"
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A chapter"), nbformat.v4.new_code_cell("x")])

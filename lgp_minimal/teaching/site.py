@@ -120,16 +120,22 @@ def _figure_alt(source: str, title: str, number: int) -> str:
     return f"Figure: {found}" if found else f"Figure {number} of the chapter {title}"
 
 
-def figure_caption(source: str) -> str | None:
-    """The caption under a cell's figure: its title, with the thesis figure it reproduces when the
-    cell names one ("Fig. 5.9", "Figs. 5.16-5.19") and the title does not; None without either."""
-    found = _figure_title(source)
-    thesis = re.search(r"\bFigs?\. ?\d\.\d+(?:\s*[-,]\s*\d\.\d+)*", source)
-    if found and thesis and thesis.group(0).split()[-1] not in found:
-        return f"{found} (cf. the thesis's {thesis.group(0)})"
-    if found:
-        return found
-    return f"Cf. the thesis's {thesis.group(0)}." if thesis else None
+THESIS_FIGURE = r"\bFigs?\. ?\d\.\d+[a-z]?(?:\s*(?:[-,/]|and)\s*\d\.\d+[a-z]?)*"
+
+
+def figure_caption(source: str, images: int = 1) -> str | None:
+    """The caption under a cell's figure: the thesis's figure it reproduces, "Cf. the thesis's
+    Fig. 5.9." None where that is not certain: a cell that draws several images (one caption would
+    sit under each of them), or that names no thesis figure, or several in its text but none in its
+    titles. The figure's own title is on the figure; the caption does not repeat it, nor the
+    values a title fills in when it runs."""
+    if images != 1:
+        return None
+    titled = [m for t in re.findall(TITLE, source) for m in re.findall(THESIS_FIGURE, t)]
+    named = list(dict.fromkeys(titled or re.findall(THESIS_FIGURE, source)))
+    if not named or (not titled and len(named) > 1):
+        return None
+    return f"Cf. the thesis's {'; '.join(named)}."
 
 
 # "chapter 5.6" in the prose of a chapter: a link to that chapter's page (the book's chapters are
@@ -196,11 +202,12 @@ def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, 
             tags = cell.metadata.setdefault("tags", [])
             if "hide-input" not in tags:
                 tags.append("hide-input")
-        if any("image/png" in o.get("data", {}) for o in cell.get("outputs", [])):
+        images = sum("image/png" in o.get("data", {}) for o in cell.get("outputs", []))
+        if images:
             figures += 1
             cell.metadata.setdefault("mystnb", {}).setdefault("image", {})["alt"] = \
                 _figure_alt(cell.source, title, figures)
-            caption = figure_caption(cell.source)
+            caption = figure_caption(cell.source, images)
             if caption:
                 cell.metadata["mystnb"].setdefault("figure", {})["caption"] = caption
     return nb
