@@ -153,6 +153,13 @@ def test_the_site_links_chapters_captions_figures_and_flags_a_failed_chapter():
     assert figure_caption('ax.set_title(f"latents at epoch {e}")  # Figs. 5.4 and 5.5') == \
         "Cf. the thesis's Figs. 5.4 and 5.5."
     assert figure_caption('ax.set_title(f"latents at epoch {e}")  # cf. Fig. 5.2 and Fig. 5.4') is None
+    # the checks fold behind a toggle like the imports; a cell that shows something does not
+    from lgp_minimal.teaching.site import is_check_cell
+    check, shows = nbformat.v4.new_code_cell("# Check: finite\nassert x > 0"), nbformat.v4.new_code_cell("assert x\nprint(x)")
+    shows.outputs = [nbformat.v4.new_output("stream", text="1")]
+    assert is_check_cell(check) and not is_check_cell(shows) and not is_check_cell(nbformat.v4.new_code_cell("x = 1"))
+    page = _prepare(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import x"), check, shows]), "c")
+    assert [("hide-input" in c.metadata.get("tags", [])) for c in page.cells] == [True, True, False]
     status = "FAILED: cell 12 ('run_episodes(agents, 8)'): KeyboardInterrupt: "
     assert build_status(status) == "failed at cell 12 (KeyboardInterrupt)" and build_status("ok") == "ok"
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# A chapter"), nbformat.v4.new_code_cell("x")])

@@ -178,7 +178,7 @@ def failure_banner(status: str, name: str) -> str:
 def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, name: str = "",
              stems: list[str] = ()) -> nbformat.NotebookNode:
     """Fold the input of the cells that are plumbing (the first code cell: imports, seeds, budget;
-    the cells that record results for the summary), give every figure an alt text and a caption
+    the cells that record results for the summary; the checks, :func:`is_check_cell`), give every figure an alt text and a caption
     (:func:`figure_caption`), and link the mentions of the other chapters of ``stems``. A chapter
     whose build failed (``failure``: its status) opens with :func:`failure_banner`, and its error
     outputs keep one line (the error, without the build machine's traceback)."""
@@ -198,7 +198,7 @@ def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, 
     code = [c for c in nb.cells if c.cell_type == "code"]
     figures = 0
     for i, cell in enumerate(code):
-        if i == 0 or "save_result(" in cell.source:
+        if i == 0 or "save_result(" in cell.source or is_check_cell(cell):
             tags = cell.metadata.setdefault("tags", [])
             if "hide-input" not in tags:
                 tags.append("hide-input")
@@ -211,6 +211,13 @@ def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, 
             if caption:
                 cell.metadata["mystnb"].setdefault("figure", {})["caption"] = caption
     return nb
+
+
+def is_check_cell(cell) -> bool:
+    """A cell that only checks (``assert`` lines) and shows nothing: its page folds its code
+    behind a toggle, as it does the imports, so that the lesson reads as a lesson."""
+    return (cell.cell_type == "code" and not cell.get("outputs")
+            and re.search(r"^\s*assert\b", cell.source, re.M) is not None)
 
 
 def short_name(name: str) -> str:
