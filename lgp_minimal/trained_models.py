@@ -34,7 +34,7 @@ from .checkpoint import read_checkpoint
 from .data import CACHE_ENV_VAR, cache_dir
 from .files import ensure_writable, exclusive
 from .model_kinds import kind_of
-from .provenance import code_version, cpu_model, machine  # noqa: F401  (cpu_model: still importable from here)
+from .provenance import code_version, cpu_model, machine, without_threads  # noqa: F401  (cpu_model: still importable from here)
 from .recipes import STORED_BUDGET, Recipe, book_recipes
 from .stored_form import gp_from_state as _gp_from_state  # noqa: F401  (its name here before stored_form)
 
@@ -255,10 +255,12 @@ def unserved(obtained: list[Obtained], budget: Budget) -> list[str]:
 
 
 def models_table(obtained: list[Obtained]) -> str:
-    """A Markdown table of the models a chapter used: where each came from and its training time."""
+    """A Markdown table of the models a chapter used: where each came from, its training time and
+    the machine (its processor and cores; how many torch threads the training had is in the
+    store's manifest, not on the page)."""
     where = {"store": "loaded from the book's store", "cache": "loaded from your cache",
              "trained": "trained in this run"}
     lines = ["| model | source | training time | trained on |", "|---|---|---|---|"]
-    lines += [f"| {o.recipe.name} | {where[o.source]} | {o.seconds / 60:.1f} min | {o.trained_on} |"
+    lines += [f"| {o.recipe.name} | {where[o.source]} | {o.seconds / 60:.1f} min | {without_threads(o.trained_on)} |"
               for o in obtained]
     return "\n".join(lines)
