@@ -14,7 +14,8 @@ chapter map):
 - world: ``envs`` (the systems and their registry), ``rendering``, ``data``;
 - artefacts: ``budget``, ``recipes`` (a budget's models and settings), ``trained_models``,
   ``model_kinds`` (how each kind of recipe trains and loads), ``stored_form``, ``store``,
-  ``checkpoint``, ``files``, ``results``, ``provenance``, ``progress``;
+  ``checkpoint``, ``files``, ``paths`` (the repository's folders and every environment variable
+  read), ``results``, ``provenance``, ``progress``;
 - ``testing``: shared test helpers, for the tests and for extending the library;
 - ``teaching``: the book build, the offline site, the chapters' figure helpers, the exercises and
   grading; no module above imports it (only the CLI, ``__main__``).

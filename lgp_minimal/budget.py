@@ -19,9 +19,9 @@ import dataclasses
 import os
 from dataclasses import dataclass
 
-BUDGET_ENV_VAR = "LGP_BUDGET"
+from .paths import BUDGET_ENV_VAR, DEVICE_ENV_VAR
+
 DEFAULT_BUDGET = "cpu"
-DEVICE_ENV_VAR = "LGP_DEVICE"
 
 
 @dataclass(frozen=True)

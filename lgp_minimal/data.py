@@ -31,10 +31,10 @@ import numpy as np
 
 from . import envs
 from .files import atomic_write, ensure_writable, env_path
+from .paths import CACHE_ENV_VAR
 from .progress import tqdm
 
 DATA_VERSION = 1                 # bump when the generation changes, to invalidate caches
-CACHE_ENV_VAR = "LGP_CACHE"
 
 
 CACHE_FIX = f"set ${CACHE_ENV_VAR} to a writable folder (or pass cache=False to keep nothing)"

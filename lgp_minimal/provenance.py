@@ -10,7 +10,6 @@ import os
 import platform
 import re
 import subprocess
-from pathlib import Path
 
 import torch
 
@@ -63,7 +62,8 @@ def code_version() -> str:
     """The git commit of the library (with "+changes" if the tree differs from it), or its version."""
     from . import __version__
 
-    root = Path(__file__).resolve().parents[1]
+    from .paths import REPO_ROOT as root
+
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
                                 text=True, check=True).stdout.strip()

@@ -19,14 +19,14 @@ from pathlib import Path
 from typing import Callable
 
 from .files import atomic_write, env_path
+from .paths import REPO_ROOT, RESULTS_ENV_VAR
 from .provenance import code_version, machine
 
-RESULTS_ENV_VAR = "LGP_RESULTS_DIR"
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments" / "results"
+EXPERIMENTS_DIR = REPO_ROOT / "experiments" / "results"
 
 
 def default_results_dir() -> Path:
-    return env_path(RESULTS_ENV_VAR) or Path(__file__).resolve().parents[1] / "results"
+    return env_path(RESULTS_ENV_VAR) or REPO_ROOT / "results"
 
 
 def save_result(chapter: str, rows: list[dict], *, budget: str, seed: int, wall_time_s: float,

@@ -26,8 +26,8 @@ import torch
 
 from .checkpoint import read_torch_file
 from .files import atomic_write, env_path, exclusive, file_sha256
+from .paths import REPO_ROOT, STORE_ENV_VAR
 
-STORE_ENV_VAR = "LGP_STORE"
 FORMAT = 1                         # of the stored files; bump when their layout changes
 MANIFEST = "manifest.json"
 RESTORE_HINT = ("restore it with `git checkout -- models/`, rebuild the store with `make models`, "
@@ -40,7 +40,7 @@ class StoreError(ValueError):
 
 def store_dir() -> Path:
     """``$LGP_STORE`` or ``models/`` beside the package (the repository's store)."""
-    return env_path(STORE_ENV_VAR) or Path(__file__).resolve().parents[1] / "models"
+    return env_path(STORE_ENV_VAR) or REPO_ROOT / "models"
 
 
 def canonical_json(config) -> str:

@@ -34,11 +34,11 @@ from .checkpoint import read_checkpoint
 from .data import CACHE_ENV_VAR, cache_dir
 from .files import ensure_writable, exclusive
 from .model_kinds import kind_of
+from .paths import REPO_ROOT, RETRAIN_ENV_VAR
 from .provenance import code_version, cpu_model, machine, without_threads  # noqa: F401  (cpu_model: still importable from here)
 from .recipes import STORED_BUDGET, Recipe, book_recipes
 from .stored_form import gp_from_state as _gp_from_state  # noqa: F401  (its name here before stored_form)
 
-RETRAIN_ENV_VAR = "LGP_RETRAIN"
 
 
 @dataclass
@@ -213,7 +213,7 @@ def rebuild_store(budget: Budget, names: list[str] | None = None, device=None,
     if not chosen:
         raise ValueError(f"no model of the {budget.name!r} budget matches {names}; models are: "
                          + "; ".join(r.name for r in book_recipes(budget)))
-    workdir = Path(workdir) if workdir else Path(__file__).resolve().parents[1] / "build" / "models-retrain"
+    workdir = Path(workdir) if workdir else REPO_ROOT / "build" / "models-retrain"
     device_name = str(torch.device("cpu" if device is None else device))
     done = []
     for recipe in chosen:

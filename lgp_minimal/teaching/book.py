@@ -30,18 +30,17 @@ from pathlib import Path
 import nbformat
 from tqdm import tqdm
 
-from ..budget import BUDGET_ENV_VAR, DEVICE_ENV_VAR, get_budget, get_device
+from ..budget import get_budget, get_device
 from ..files import ensure_writable
-from ..progress import PROGRESS_ENV_VAR
+from ..paths import BUDGET_ENV_VAR, DEVICE_ENV_VAR, PROGRESS_ENV_VAR, REPO_ROOT, RESULTS_ENV_VAR
 from ..provenance import machine, without_threads
-from ..results import RESULTS_ENV_VAR, load_results, read_record, summary_tables, verdict_disagreements
+from ..results import load_results, read_record, summary_tables, verdict_disagreements
 from .chapters import chapter_title, read_first, select_chapters
 from .cpu_share import kernel_threads
 from .interrupts import kernel_was_signalled, sigterm_as_interrupt
 from .kernels import ipc_kernel_manager, shut_down
 from .site import build_site
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 # each chapter's build time in the reference build of the book (``make book`` at the cpu budget from
 # a fresh clone; each entry names its machine), shown in the introduction's reading order until the
 # reader builds the book

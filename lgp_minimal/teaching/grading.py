@@ -50,6 +50,7 @@ from pathlib import Path
 import nbformat
 
 from ..files import atomic_write
+from ..paths import REPO_ROOT
 from .check_cells import check_imports, guarded, official_checks, score_check, with_official_checks
 from .feedback import FeedbackFolder, feedback_notebook
 from .gradebook import check_gradebook_path, exercise_name, gradebook_csv
@@ -59,7 +60,7 @@ from .rubric import Question, answer, read_marks, template, written_questions
 from .sandbox import isolation, kernel_prefix
 
 HEADER = ["student", "notebook", "check", "points", "max", "message"]
-LIBRARY = Path(__file__).resolve().parents[1]       # lgp_minimal/: the checks and their references
+LIBRARY = REPO_ROOT / "lgp_minimal"                 # the checks and their references
 
 
 @dataclass
