@@ -211,12 +211,20 @@ def build_status(status: str) -> str:
     return f"failed{where}" + (f" ({error.group(1)})" if error else "")
 
 
+def verdict_kind(judged: str) -> str:
+    """A verdict's kind, without its detail: "reproduced", "not reproduced", "collapsed", "not
+    compared", "ci: not compared" or "no thesis value"."""
+    return judged.split(" (")[0].split(";")[0]
+
+
 def summary_tables(results: list[dict], chapter_times: dict | None = None,
                    link: Callable[[str], str] = str, row_link: Callable[[str], str] = str) -> list[str]:
-    """Markdown lines: every chapter's build (time, budget, device, status, when) and the total,
-    then every recorded row beside the thesis with its verdict (:func:`verdict`). ``link``
+    """Markdown lines, in sections separated by an empty line: every chapter's build (time, budget,
+    device, status, when) and the total (when ``chapter_times`` are given); how many rows each kind
+    of verdict has; the rows beside a thesis value with their :func:`verdict`; the rows without
+    one. A row a record holds twice (the same quantity, value and note) is shown once. ``link``
     turns a chapter's name into what its cell shows in the first table (e.g. a link to its page),
-    ``row_link`` in the second."""
+    ``row_link`` in the others."""
     lines = []
     if chapter_times:
         lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
@@ -225,9 +233,26 @@ def summary_tables(results: list[dict], chapter_times: dict | None = None,
         budgets = sorted({t["budget"] for t in chapter_times.values()})
         total = sum(t["seconds"] for t in chapter_times.values())
         lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
+    seen, beside, other = set(), [], []
+    for r in results:
+        for row in r["rows"]:
+            key = (r["chapter"], _md(row["quantity"]), _md(row["value"]), _md(row["note"]))
+            if key not in seen:
+                seen.add(key)
+                (beside if row.get("thesis") is not None else other).append((r, row))
+    counts = {}
+    for r, row in beside:
+        kind = verdict_kind(verdict(row, r["budget"]))
+        counts[kind] = counts.get(kind, 0) + 1
+    lines += ["| verdict | rows beside a thesis value |", "|---|---|"]
+    lines += [f"| {kind} | {n} |" for kind, n in sorted(counts.items(), key=lambda kv: -kv[1])]
+    lines += [f"| total | {len(beside)} |", ""]
     lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
-              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r in results for row in r["rows"]]
+              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r, row in beside]
+    lines += ["", "| chapter | quantity | ours | budget | note |", "|---|---|---|---|---|"]
+    lines += [f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | {r['budget']} | "
+              f"{_md(row['note'])} |" for r, row in other]
     return lines
 
 

@@ -429,3 +429,17 @@ def test_each_chapter_keeps_the_time_it_was_built(tmp_path):
     times = update_chapter_times(runs, "ci", "cpu", tmp_path / "chapter_times.json")
     assert [times[k]["built"] for k in ("01_a", "02_b")] == ["2026-12-21 10:00", "2026-12-21 10:05"]
     assert times["01_a"]["machine"]
+
+
+def test_the_results_summary_counts_verdicts_and_separates_the_rows_without_a_thesis_value():
+    from lgp_minimal.results import summary_tables
+    rows = [{"quantity": "a", "value": 1.0, "thesis": 1.05, "note": ""},
+            {"quantity": "b", "value": 19.77, "thesis": 60.5, "better": "lower", "collapsed": "draws the mean image", "note": ""},
+            {"quantity": "c", "value": 3.0, "thesis": None, "note": "seconds"},
+            {"quantity": "c", "value": 3.0, "thesis": None, "note": "seconds"}]
+    lines = summary_tables([{"chapter": "05_5_x", "budget": "cpu", "rows": rows}])
+    text = "\n".join(lines)
+    assert "| reproduced | 1 |" in text and "| collapsed | 1 |" in text and "| total | 2 |" in text
+    beside, other = text.split("\n\n")[1:3]
+    assert "| a |" in beside and "| c |" not in beside
+    assert other.count("| c |") == 1                    # a row recorded twice is shown once

@@ -231,22 +231,31 @@ def results_markdown(results: list[dict], chapter_times: dict) -> str:
     """The Results page: the chapters' build status, then every recorded row with its verdict."""
     tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)",
                             row_link=lambda name: f"[{short_name(name)}]({name}.ipynb)")
-    split = tables.index("") + 1 if chapter_times else 0
+    blank = [i for i, line in enumerate(tables) if line == ""]
+    cuts = ([0] if not chapter_times else [0, blank.pop(0) + 1]) + [b + 1 for b in blank] + [len(tables)]
+    sections = [tables[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
+    builds = sections.pop(0) if chapter_times else []
+    counts, beside, other = sections
     machines = sorted({t.get("machine", "a machine not recorded") for t in chapter_times.values()})
     lines = ["# Results beside the thesis", "",
-             "Every number the chapters recorded in this build, beside the thesis's value where the "
-             "thesis states one, with the verdict each chapter's own *Beside the thesis* table gives it. "
+             "Every number the chapters recorded in this build: first how the rows that have a value in "
+             "the thesis compare with it, then those rows one by one with the verdict each chapter's own "
+             "*Beside the thesis* table gives, then the book's other measurements. "
              "**Verdict**: *reproduced* when within the tolerance given (relative to the thesis's value; "
              "10 % unless the row says otherwise), *reproduced (better)* past it on the side the row "
-             "names as better, *not reproduced* with the difference otherwise; a row its chapter judges "
-             "by its own rule (a bound, an ordering) carries the rule, and a result that needs a change "
-             "to the thesis's method says which; *no thesis value* when the thesis reports none; numbers "
-             "of the `ci` budget are not compared.", "",
+             "names as better, *not reproduced* with the difference otherwise; *collapsed* where the "
+             "model fell back on drawing the mean image, whatever its number; *not compared* where a "
+             "value stands beside the thesis's for scale only (a cost on other hardware); a row its "
+             "chapter judges by its own rule (a bound, an ordering) carries the rule, and a result that "
+             "needs a change to the thesis's method says which; numbers of the `ci` budget are not "
+             "compared.", "",
              *([f"The chapters were built on {'; '.join(machines)}. Float32 planning rounds differently "
                 "on other processors, so an episode's return may differ there in its later digits or "
                 "more (chapter 5.8 compares its live episode with the recorded one).", ""] if machines else []),
-             "## The chapters of this build", "", *tables[:split],
-             "## The numbers", "", *tables[split:]]
+             *(["## The chapters of this build", "", *builds] if builds else []),
+             "## Beside the thesis, in sum", "", *counts,
+             "## Beside the thesis, row by row", "", *beside,
+             "## The book's other measurements", "", *other]
     return "\n".join(lines) + "\n"
 
 
