@@ -25,7 +25,10 @@ training alone is one of the rows), with one change:
   frames of an observation lie 0.16 s apart instead of 0.06 s; then, like every row, the rounds'
   epochs more. It changes the setup as well as the training: its episodes plan and act at that
   step, so their 100 model steps span 16 s of balancing instead of 6 s;
-- "PlaNet's action repeat, all three": that model continued with the loop and both terms.
+- "PlaNet's action repeat, all three": that model continued with the loop and both terms;
+- "multi-step term from the start" (CartPole): a joint model of the book's recipe trained with the
+  k-step term from the warm start on (the "multi-step term" row adds it for the last epochs only),
+  then the rounds' epochs more with it.
 
 Each lever is judged on ``control_episodes`` episodes from the task's start (episode e with seed
 e, the book's CEM sizes, model steps of the system's action repeat): on CartPole the steps until
@@ -69,7 +72,8 @@ TASKS = {CARTPOLE: {"task": "balance", "start": "upright", "measure": "steps wit
 # record's plan is what one session's two cores could compute (the thesis's protocol would be every
 # lever on every seed: raise the counts and rerun, the rows already computed are read from the cache)
 PLAN = {CARTPOLE: {"levers": ("more epochs", "multi-step term", "reward trained jointly", "the agent's data",
-                              "all three", "PlaNet's action repeat", "PlaNet's action repeat, all three"),
+                              "all three", "PlaNet's action repeat", "PlaNet's action repeat, all three",
+                              "multi-step term from the start"),
                    "best_on_seeds": 1},
         PENDULUM: {"levers": ("more epochs", "all three", "the agent's data"), "best_on_seeds": 3}}
 STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.3 s of CartPole, 0.25 s of the Pendulum)
@@ -87,7 +91,8 @@ def sizes(budget, start=None) -> dict:
 
 def levers() -> dict[str, dict]:
     """Each lever: the changes to the joint settings, whether it runs the loop, and (where it has
-    them) the changes to the random sequences' collection (``data``), which train its own model."""
+    them) the changes to the random sequences' collection (``data``) or to the joint settings from
+    the first epoch on (``train``), which train its own model."""
     terms = {"multistep": STEPS_AHEAD, "reward": REWARD_WEIGHT}
     planet = {"action_repeat": PLANET_REPEAT}
     return {"more epochs": {"changes": {}, "loop": False},
@@ -96,17 +101,20 @@ def levers() -> dict[str, dict]:
             "the agent's data": {"changes": {}, "loop": True},
             "all three": {"changes": terms, "loop": True},
             "PlaNet's action repeat": {"changes": {}, "loop": False, "data": planet},
-            "PlaNet's action repeat, all three": {"changes": terms, "loop": True, "data": planet}}
+            "PlaNet's action repeat, all three": {"changes": terms, "loop": True, "data": planet},
+            "multi-step term from the start": {"changes": {}, "loop": False, "train": {"multistep": STEPS_AHEAD}}}
 
 
 def base_recipe(env_id: str, name: str, budget, seed: int) -> Recipe:
     """The joint model a lever starts from: the book's of ``seed``, or, for a lever with its own
-    data, the book's recipe on those sequences (trained on first use, then read from the cache)."""
-    book, data = joint_recipe(env_id, budget, seed), levers()[name].get("data", {})
-    if not data:
+    data or training settings, the book's recipe with them (trained on first use, then read from
+    the cache)."""
+    book, lever = joint_recipe(env_id, budget, seed), levers()[name]
+    data, train = lever.get("data", {}), lever.get("train", {})
+    if not (data or train):
         return book
-    label = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in data.items())
-    return Recipe(f"{book.name}, {label}", "joint", {**book.config, "data": {**book.config["data"], **data}},
+    label = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in {**data, **train}.items())
+    return Recipe(f"{book.name}, {label}", "joint", {**book.config, **train, "data": {**book.config["data"], **data}},
                   book.init_from)
 
 
