@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 BUDGET ?= cpu
 DEVICE ?=
 
-.PHONY: book test models exercises release bench jupyter clean
+.PHONY: book pdf test models exercises release bench jupyter clean
 
 $(BIN)/.installed: requirements.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -15,6 +15,10 @@ $(BIN)/.installed: requirements.txt pyproject.toml
 ## make book [BUDGET=ci|cpu|full] [DEVICE=cuda]: execute every chapter, build build/html/index.html
 book: $(BIN)/.installed
 	$(BIN)/python -m lgp_minimal book --budget $(BUDGET) $(if $(DEVICE),--device $(DEVICE))
+
+## make pdf: the built book (after make book) as one PDF, build/html/lgp-book.pdf (needs Chromium)
+pdf: $(BIN)/.installed
+	$(BIN)/python -m lgp_minimal pdf
 
 ## make test [TEST_WORKERS=n]: the whole suite (library units, notebooks through nbval at the ci
 ## budget, exercises), one pytest-xdist worker per core (default), each running whole files with

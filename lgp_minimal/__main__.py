@@ -38,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
                            "report what a reader would find wrong (and in the executed chapters: printed paths, warnings, "
                            "verdicts that differ from the results page); screenshots go to build/screenshots")
     check.add_argument("--build-dir", type=Path, default=REPO_ROOT / "build")
+    pdf = sub.add_parser("pdf", help="print the built book to one PDF, build/html/lgp-book.pdf (after `make book`)")
+    pdf.add_argument("--build-dir", type=Path, default=REPO_ROOT / "build")
     models = sub.add_parser("models", help="retrain the book's stored models from scratch (or --check them)")
     models.add_argument("--budget", choices=list(BUDGETS), default="cpu",
                         help="whose models (default: cpu, the budget the store serves)")
@@ -114,6 +116,14 @@ def main(argv: list[str] | None = None) -> int:
         try:
             make_release(args.out, REPO_ROOT)
         except ValueError as err:
+            parser.error(str(err))
+        return 0
+    if args.command == "pdf":
+        from .teaching.pdf import build_pdf
+
+        try:
+            print(f"the book as one PDF: {build_pdf(args.build_dir)}")
+        except RuntimeError as err:
             parser.error(str(err))
         return 0
     if args.command == "site-check":

@@ -28,6 +28,17 @@ def gp_build(tmp_path_factory):
     return out, proc
 
 
+def test_the_built_book_prints_to_one_pdf(gp_build):
+    from lgp_minimal.teaching.pdf import build_pdf, chromium
+    if chromium() is None:
+        pytest.skip("no Chromium to print with")
+    tmp_path, _ = gp_build
+    pdf = build_pdf(tmp_path, settle=60)
+    data = pdf.read_bytes()
+    assert data.startswith(b"%PDF") and len(re.findall(rb"/Type\s*/Page[^s]", data)) >= 5
+    assert (tmp_path / "site-single" / "_build" / "singlehtml" / "index.html").is_file()
+
+
 def test_book_builds_the_gp_chapter(gp_build):
     tmp_path, proc = gp_build
     assert "03_3_gaussian_processes" in proc.stdout and " s  ok" in proc.stdout

@@ -59,6 +59,15 @@ class Loaded:
         Path(path).write_bytes(base64.b64decode(data))
         return Path(path)
 
+    def pdf(self, path: Path) -> Path:
+        """The page printed as the browser's print dialog would (A4, backgrounds, the page's own
+        print styles), to a PDF file."""
+        data = self.browser.call("Page.printToPDF", {"printBackground": True, "paperWidth": 8.27,
+                                                     "paperHeight": 11.69, "preferCSSPageSize": False},
+                                 self.session, timeout=600)["data"]
+        Path(path).write_bytes(base64.b64decode(data))
+        return Path(path)
+
     def close(self) -> None:
         self.browser.call("Target.closeTarget", {"targetId": self.session_target})
 

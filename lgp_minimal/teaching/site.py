@@ -61,6 +61,12 @@ figcaption span.caption-number { display: none; }
 /* tables: long cells wrapped (between words) */
 main table td, main table th { white-space: normal; overflow-wrap: break-word; }
 main table { font-size: 0.9em; display: block; max-width: 100%; overflow-x: auto; }   /* scrolls itself, not the page */
+/* printed (the PDF of `python -m lgp_minimal pdf`): folded code stays folded, without its toggle;
+   a figure or a short cell is not cut across two pages */
+@media print {
+  details.hide > summary { display: none !important; }
+  div.cell_output img, figure, div.cell.tag_hide-input { break-inside: avoid; }
+}
 """
 def mathjax_dir() -> Path:
     """MathJax 2.7 as the ``nbclassic`` package ships it (installed by requirements.txt)."""
@@ -286,7 +292,9 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
         "# Learning GP dynamics models from visual observations: the companion\n\n"
         "The chapters of the book, executed, with their figures and numbers; each page has a button "
         "to download its notebook, which you can run yourself (`make jupyter`). Start with the "
-        "introduction; the [results page](results.md) puts every number beside the thesis's.\n\n"
+        "introduction; the [results page](results.md) puts every number beside the thesis's. "
+        "The whole book as one PDF: `python -m lgp_minimal pdf` prints these pages to "
+        "`build/html/lgp-book.pdf`.\n\n"
         f"{chapter_list}\n- [Results beside the thesis](results.md)\n")
     parts = []
     for caption, prefixes in PARTS:
