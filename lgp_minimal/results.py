@@ -321,7 +321,7 @@ def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
              "| quantity | value | note |", "|---|---|---|"]
     differs = build_differs(source)
     if differs:
-        lines[1:1] = ["", f"*This page was built {differs}: rerun the script to make the record here.*"]
+        lines[1:1] = ["", f"*This page was built {differs}: rerun the script to make the record on it.*"]
     stale = stale_models(record)
     if stale:
         lines[1:1] = ["", f"*The record was made with stored models that have changed since ({', '.join(stale)}): "
@@ -334,14 +334,16 @@ def experiment_markdown(name: str, results_dir: Path | None = None) -> str:
 
 
 def build_differs(source: dict) -> str:
-    """How this build differs from a record's provenance (``source``: its machine and code), in
-    words ("on ... and from ..."), or "" if it does not (or the record does not say)."""
-    parts = []
-    if source.get("machine") and source["machine"] != machine():
-        parts.append(f"on another machine ({machine()})")
-    if source.get("code") and source["code"] != code_version():
-        parts.append(f"from other code ({code_version()})")
-    return " and ".join(parts)
+    """How this build's machine differs from a record's (``source``: its provenance), in words
+    ("on another processor (...)"), or "" if it does not (or the record does not say). Only the
+    processor counts, not the share of its cores a process had: float32 planning rounds
+    differently on another processor, so a live episode may then drift from the record's. The code
+    is not compared (every later commit would differ): the record names its own."""
+    from .provenance import without_threads
+
+    if source.get("machine") and without_threads(source["machine"]) != without_threads(machine()):
+        return f"on another processor ({without_threads(machine())})"
+    return ""
 
 
 def provenance(script: str, started: float) -> dict:

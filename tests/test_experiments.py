@@ -1,4 +1,5 @@
 """The control agents (agents.py) and the experiments whose records chapter 5.8 renders."""
+import re
 import runpy
 import sys
 from pathlib import Path
@@ -49,9 +50,12 @@ def test_experiment_markdown_says_how_to_produce_a_missing_record(tmp_path):
                 wall_time_s=60.0, results_dir=tmp_path, provenance={"machine": "m", "code": "c"})
     text = experiment_markdown("thing", tmp_path)
     assert "budget `ci`" in text and "1.0 min on m, c" in text and "| q | 1.5 | n |" in text
-    assert "built on another machine" in text and "and from other code" in text   # m and c are not this build's
+    assert "built on another processor" in text                   # m is not this build's machine
+    from lgp_minimal.provenance import machine
     from lgp_minimal.results import build_differs, provenance
     assert build_differs(provenance("x.py", 0.0)) == ""
+    other_threads = re.sub(r", \d+ torch threads", ", 7 torch threads", machine())
+    assert build_differs({"machine": other_threads, "code": "an older commit"}) == ""   # threads and code: no note
 
 
 def test_a_record_made_with_other_stored_models_than_the_stores_is_flagged(tmp_path):
