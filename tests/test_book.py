@@ -29,7 +29,8 @@ def gp_build(tmp_path_factory):
 
 
 def test_the_built_book_prints_to_one_pdf(gp_build):
-    from lgp_minimal.teaching.pdf import build_pdf, chromium
+    from lgp_minimal.teaching.browser import chromium
+    from lgp_minimal.teaching.pdf import build_pdf
     if chromium() is None:
         pytest.skip("no Chromium to print with")
     tmp_path, _ = gp_build
@@ -99,8 +100,9 @@ def test_the_built_pages_read_offline(gp_build):
 def site_problems(folder: Path, main: str, head: str = "") -> list[str]:
     """What site-check says of one page with the theme's sidebar and previous / next links around
     ``main`` (the page's content) and ``head`` in its head; skips without Chromium."""
-    from lgp_minimal.teaching.site_check import _chromium, check_site
-    if _chromium() is None:
+    from lgp_minimal.teaching.browser import chromium
+    from lgp_minimal.teaching.site_check import check_site
+    if chromium() is None:
         pytest.skip("no Chromium on this machine (.ci/run installs it)")
     (folder / "page.html").write_text(f'<html><head>{head}</head><body><div class="bd-sidebar-primary"></div>'
                                       f'<main>{main}</main><div class="prev-next-area"></div></body></html>')

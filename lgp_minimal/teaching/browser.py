@@ -14,6 +14,7 @@ import base64
 import json
 import os
 import select
+import shutil
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -24,6 +25,11 @@ from pathlib import Path
 SETTLED = ("(function () { if (document.readyState != 'complete') return false;"
            " if (!window.MathJax || !window.MathJax.Hub) return true;"
            " var q = MathJax.Hub.queue; return MathJax.isReady === true && !q.running && !q.pending; })()")
+
+
+def chromium() -> str | None:
+    """The Chromium (or Chrome) executable on the PATH, or None."""
+    return next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
 
 
 class BrowserError(RuntimeError):

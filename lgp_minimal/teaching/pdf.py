@@ -8,19 +8,12 @@ again: the PDF shows the outputs of the last book build.
 """
 from __future__ import annotations
 
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
-from .browser import Browser
+from .browser import Browser, chromium
+from .site import jupyter_book
 
 PDF_NAME = "lgp-book.pdf"
-
-
-def chromium() -> str | None:
-    """The Chromium executable on the PATH, or None."""
-    return next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
 
 
 def build_pdf(build_dir: Path, settle: float = 300) -> Path:
@@ -33,15 +26,7 @@ def build_pdf(build_dir: Path, settle: float = 300) -> Path:
     executable = chromium()
     if executable is None:
         raise RuntimeError("no Chromium found; install it (Debian: apt-get install chromium) to print the book")
-    out = build_dir / "site-single"
-    if out.exists():
-        shutil.rmtree(out)
-    jupyter_book = [sys.executable, "-c", "from jupyter_book.cli.main import main; main()"]
-    proc = subprocess.run([*jupyter_book, "build", str(src), "--path-output", str(out), "--builder", "singlehtml"],
-                          capture_output=True, text=True)
-    page = out / "_build" / "singlehtml" / "index.html"
-    if proc.returncode != 0 or not page.is_file():
-        raise RuntimeError(f"the one-page book did not build:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    page = jupyter_book(src, build_dir / "site-single", "singlehtml")
     target = build_dir / "html" / PDF_NAME
     target.parent.mkdir(parents=True, exist_ok=True)
     with Browser(executable, timeout=120) as browser:

@@ -342,17 +342,23 @@ def write_sources(build_dir: Path, budget_name: str, device: str) -> Path:
     return src
 
 
+def jupyter_book(src: Path, out: Path, builder: str = "html") -> Path:
+    """Jupyter Book's ``builder`` ("html", "singlehtml") on the sources ``src`` into a fresh
+    ``out``; returns the built ``index.html``. Raises with Jupyter Book's own output when the
+    build fails."""
+    out = Path(out)
+    if out.exists():
+        shutil.rmtree(out)
+    command = [sys.executable, "-c", "from jupyter_book.cli.main import main; main()"]
+    proc = subprocess.run([*command, "build", str(src), "--path-output", str(out), "--builder", builder],
+                          capture_output=True, text=True)
+    index = out / "_build" / builder / "index.html"
+    if proc.returncode != 0 or not index.exists():
+        raise RuntimeError(f"the book's {builder} pages did not build:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return index
+
+
 def build_site(build_dir: Path, budget_name: str, device: str) -> Path:
     """Render the executed chapters of ``build_dir`` into ``build_dir/site/html``; returns its
     ``index.html``. Raises with Jupyter Book's own output when the build fails."""
-    src = write_sources(build_dir, budget_name, device)
-    out = Path(build_dir) / "site"
-    if out.exists():
-        shutil.rmtree(out)
-    jupyter_book = [sys.executable, "-c", "from jupyter_book.cli.main import main; main()"]
-    proc = subprocess.run([*jupyter_book, "build", str(src), "--path-output", str(out), "--builder", "html"],
-                          capture_output=True, text=True)
-    index = out / "_build" / "html" / "index.html"
-    if proc.returncode != 0 or not index.exists():
-        raise RuntimeError(f"the book site did not build:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
-    return index
+    return jupyter_book(write_sources(build_dir, budget_name, device), Path(build_dir) / "site")

@@ -7,7 +7,6 @@ what a reader would find wrong; the tests feed it a page with each defect.
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
@@ -26,10 +25,6 @@ b.setAttribute('data-lgp-page', [wide, document.documentElement.scrollWidth, doc
 return document.documentElement.outerHTML; })()"""
 SQUASH_TOLERANCE = 0.03      # a figure drawn at an aspect this far (relative) from its file's is squashed
 DESKTOP, PHONE = (1400, 1000), (390, 844)     # the viewports check_site reads each page in
-
-
-def _chromium() -> str | None:
-    return next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
 
 
 def _resources(dom: str) -> list[str]:
@@ -51,9 +46,9 @@ def check_site(html_dir: Path, screenshot_dir: Path | None = None, timeout: int 
     chapter that failed to build, a page without the table of contents or previous / next links.
     Writes a screenshot of each page at 1400 px, and one at 390 px (``phone-<page>.png``), to
     ``screenshot_dir`` (default: ``html_dir/../screenshots``)."""
-    from .browser import Browser, BrowserError
+    from .browser import Browser, BrowserError, chromium
 
-    executable = _chromium()
+    executable = chromium()
     if executable is None:
         raise RuntimeError("no Chromium found; install it (Debian: apt-get install chromium) to check the site")
     html_dir = Path(html_dir)
