@@ -43,7 +43,7 @@ import torch
 
 import lgp_minimal.envs  # noqa: F401
 from lgp_minimal.posterior import MEAN_BLOCK, ONE_PASS
-from lgp_minimal.control import planned_return
+from lgp_minimal.propagation import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.planning import CEMConfig, cem

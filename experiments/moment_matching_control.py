@@ -3,7 +3,7 @@
 The thesis propagated only the mean because moment matching was too slow for CEM (about 5.5 hours
 per action at J = 10000 in its estimate). With ``moment_matching`` batched over candidates, CEM can
 rank action sequences by their expected return under the propagated Gaussian belief (the reward
-averaged over the belief with sigma points, ``control.expected_planned_return``). This script runs
+averaged over the belief with sigma points, ``propagation.expected_planned_return``). This script runs
 one Pendulum swing-up with each propagation at the same reduced sizes (J = ``mm_candidates``,
 I = ``mm_iterations``, K = J / 10, N = ``mm_planning_evidence`` evidence points: a random subset of
 the physical GP's data with its hyperparameters) and writes the returns and the time per action to
@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.control import MeanPropagation, MomentMatching, mpc_episode
+from lgp_minimal.control import mpc_episode
+from lgp_minimal.propagation import MeanPropagation, MomentMatching
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import transitions
 from lgp_minimal.recipes import moment_matching_cem_config, physical_gp_recipe

@@ -30,7 +30,8 @@ import numpy as np
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.control import MomentMatching, mpc_episode
+from lgp_minimal.control import mpc_episode
+from lgp_minimal.propagation import MomentMatching
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.planning import cem

@@ -28,7 +28,8 @@ import torch
 
 from . import envs
 from .budget import Budget
-from .control import MeanPropagation, mpc_episode, on_policy_mpc, train_reward_model
+from .control import mpc_episode, on_policy_mpc, train_reward_model
+from .propagation import MeanPropagation
 from .data import Rollouts
 from .metrics import svr_regression_error
 from .planning import CEMConfig

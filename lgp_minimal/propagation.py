@@ -8,16 +8,27 @@
 Any model with ``predict_mean(states (B, S), actions (B, A)) -> (B, S)`` works (``GPDynamics``
 and, in latent space, the latent models).
 
+What a planner ranks action sequences by (Section 4.7.2's performance function) follows from the
+propagation: ``planned_return`` (the return of the mean trajectory) and ``expected_planned_return``
+(the expected return under a moment-matched belief), and as the planner's choice of scheme,
+``MeanPropagation`` and ``MomentMatching`` (``control.mpc_episode(propagation=...)``).
+
 Thesis: Section 4.6.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 
+from .linalg import all_finite
 from .moment_matching import moment_matching
+from .planning import sigma_point_expectation
 
 __all__ = ["mean_propagation", "moment_matching", "moment_matching_propagation",
-           "monte_carlo_propagation"]
+           "monte_carlo_propagation", "planned_return", "expected_planned_return", "MeanPropagation",
+           "MomentMatching"]
 
 
 def mean_propagation(model, s0, actions, dtype: torch.dtype | None = None) -> torch.Tensor:
@@ -111,3 +122,69 @@ def monte_carlo_propagation(model, mean0, cov0, actions, n_samples: int, seed: i
     covs = torch.einsum("bphi,bphj->bhij", centred, centred) / (n_samples - 1)
     return particles.mean(1), covs, particles
 
+
+def planned_return(model, reward, s0: torch.Tensor, actions: torch.Tensor,
+                   dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Predicted return of action sequences (J, H, A) from the belief s0 (S,) under mean
+    propagation: sum_t r(s_t, a_t) with s_0 = s0 and s_1.. predicted (rewards of the state before
+    each step, as the environments compute them). ``dtype``: of the GP's mean computation
+    (float32 is faster and changes predictions by about 1e-5)."""
+    J, H, _ = actions.shape
+    start = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
+    with torch.no_grad():
+        future = mean_propagation(model, start, actions, dtype=dtype)      # (J, H, S)
+        if not all_finite(future):
+            raise ValueError(f"the dynamics model {type(model).__name__} predicted NaN or inf "
+                             "states; planning cannot rank action sequences with it")
+        states = torch.cat([start[:, None], future[:, :-1]], 1)             # s_0 .. s_{H-1}
+        rewards = torch.as_tensor(reward(states, actions), dtype=torch.float64)  # (J, H)
+        if not all_finite(rewards):
+            raise ValueError(f"the reward {type(reward).__name__} returned NaN or inf for finite "
+                             "predicted states; planning cannot rank action sequences with it")
+        return rewards.sum(-1)
+
+
+def expected_planned_return(model, reward, s0: torch.Tensor, cov0: torch.Tensor,
+                            actions: torch.Tensor) -> torch.Tensor:
+    """Expected return of action sequences (J, H, A) under moment matching (Section 4.6.2):
+    the Gaussian belief N(s0 (S,), cov0 (S, S)) is carried through the GP dynamics exactly in its
+    first two moments, and each step's reward is averaged over the belief with sigma points
+    (``planning.sigma_point_expectation``), so any reward (true or learned) can be used."""
+    J, H, _ = actions.shape
+    mean0 = s0.reshape(1, -1).expand(J, -1).to(torch.float64)
+    P0 = torch.as_tensor(cov0, dtype=torch.float64).expand(J, -1, -1)
+    with torch.no_grad():
+        means, covs = moment_matching_propagation(model, mean0, P0, actions)
+        means = torch.cat([mean0[:, None], means[:, :-1]], 1)                # beliefs at 0 .. H-1
+        covs = torch.cat([P0[:, None], covs[:, :-1]], 1)
+        per_point = lambda s: reward(s, actions.expand(s.shape[0], *actions.shape))
+        return sigma_point_expectation(per_point, means, covs).sum(-1)
+
+
+@dataclass(frozen=True)
+class MeanPropagation:
+    """Plan with the return of the mean trajectory (Section 4.6.1, the thesis's planner).
+    ``dtype``: of the GP's mean computation (None: the model's float64; float32 is faster and
+    changes predictions by about 1e-5)."""
+
+    dtype: torch.dtype | None = None
+
+    def returns(self, model, reward, belief: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return planned_return(model, reward, belief, actions, dtype=self.dtype)
+
+
+@dataclass(frozen=True)
+class MomentMatching:
+    """Plan with the expected return under a Gaussian belief N(belief, ``belief_cov`` I) carried
+    by moment matching (Section 4.6.2; GP models only, see ``expected_planned_return``)."""
+
+    belief_cov: float = 1e-4
+
+    def __post_init__(self):
+        if not (np.isfinite(self.belief_cov) and self.belief_cov >= 0):
+            raise ValueError(f"belief_cov must be a number >= 0 (the belief's variance), got "
+                             f"{self.belief_cov!r}")
+
+    def returns(self, model, reward, belief: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        cov = self.belief_cov * torch.eye(belief.shape[0], dtype=torch.float64)
+        return expected_planned_return(model, reward, belief, cov, actions)

@@ -19,7 +19,8 @@ import torch
 from lgp_minimal import GP
 from lgp_minimal.autoencoders import Autoencoder, encode, train_autoencoder
 from lgp_minimal.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
-from lgp_minimal.control import mpc_episode, planned_return
+from lgp_minimal.control import mpc_episode
+from lgp_minimal.propagation import planned_return
 from lgp_minimal.data import cache_dir, collect_rollouts
 from lgp_minimal.dynamics import GPDynamics
 from lgp_minimal import files

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 import lgp_minimal.envs  # noqa: F401  (registers the environments)
-from lgp_minimal.control import MomentMatching, mpc_episode, planned_return, train_reward_model
+from lgp_minimal.control import mpc_episode, train_reward_model
+from lgp_minimal.propagation import MomentMatching, planned_return
 from lgp_minimal.planning import CEMConfig
 from lgp_minimal.testing import pendulum_gp_dynamics
 from lgp_minimal.envs import pendulum_reward
@@ -156,7 +157,8 @@ def test_mpc_with_action_repeat_and_true_dynamics_swings_up_toward_the_top(monke
 def test_moment_matching_mpc_and_on_policy_rounds_grow_the_evidence(pendulum_gp):
     import copy
 
-    from lgp_minimal.control import expected_planned_return, on_policy_mpc
+    from lgp_minimal.control import on_policy_mpc
+    from lgp_minimal.propagation import expected_planned_return
     from lgp_minimal.true_dynamics import observed_reward
     env = gymnasium.make("lgp/Pendulum-v0")
     reward = observed_reward(env)

@@ -426,7 +426,7 @@ def test_hints_come_in_two_levels():
 def test_chapter_5_checkers_accept_right_answers_and_name_the_slips():
     import numpy as np
 
-    from lgp_minimal.control import planned_return
+    from lgp_minimal.propagation import planned_return
     from lgp_minimal.data import stack_frames
     from lgp_minimal.dynamics import transitions
     from lgp_minimal.metrics import plan_error as reference_plan_error

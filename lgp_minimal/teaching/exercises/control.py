@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ...control import planned_return
+from ...propagation import planned_return
 from ...data import stack_frames
 from ...nets import RewardMLP
 from ...planning import CEMConfig, cem

@@ -52,7 +52,8 @@ def check_mpc_loop(student_loop: Callable, steps: int = 8) -> None:
     import gymnasium
 
     from ... import envs  # noqa: F401  (registers the environments)
-    from ...control import mpc_episode, planned_return
+    from ...control import mpc_episode
+    from ...propagation import planned_return
     from ...planning import CEMConfig, cem
     from ...true_dynamics import TrueDynamics, observed_reward
 
