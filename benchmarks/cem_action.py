@@ -47,26 +47,12 @@ from lgp_minimal.propagation import planned_return
 from lgp_minimal.data import collect_rollouts
 from lgp_minimal.dynamics import GPDynamics, transitions
 from lgp_minimal.planning import CEMConfig, cem
-from lgp_minimal.trained_models import machine
 from lgp_minimal.true_dynamics import observed_reward
+
+from limits import describe_machine, exponential_seconds
 
 TARGET_S_PER_ACTION = 2.0              # fast float32 at J = 1000, H = 20, I = 10, N = 1000
 TARGET_LIMIT_RATIO = 1.5               # ... and within this factor of the exponentials' limit (one pass)
-
-
-def exponential_seconds(fn, repeats: int = 20) -> float:
-    """Median seconds of ``fn`` on 10^6 float32 numbers, as 8 in-place blocks of 125 x 1000 (the
-    size of the K_* blocks of one GP at J = 1000 stays in cache the same way)."""
-    blocks = [torch.randn(125, 1000) - 3.0 for _ in range(8)]      # log k values: mostly below 0
-    out = torch.empty(125, 1000)
-    fn(blocks[0], out)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for b in blocks:
-            fn(b, out)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 class Plain:
@@ -106,9 +92,7 @@ def main():
     reward = observed_reward(gymnasium.make("lgp/Pendulum-v0"))
     s0 = torch.tensor([-1.0, 0.0, 0.0], dtype=torch.float64)
     N, E = model.gp.train_x.shape[0], 3
-    blas = next((part.split("=")[1] for part in torch.__config__.show().replace(",", " ").split()
-                 if part.startswith("BLAS_INFO=")), "unknown")
-    print(f"{machine()}; BLAS {blas}; CPU capability {torch.backends.cpu.get_cpu_capability()}")
+    print(describe_machine())
     print(f"N={N}, J={J}, H=20, I=10, K=100, torch threads {torch.get_num_threads()}, median of "
           f"{args.repeats} actions")
     per_million_exp2 = lambda b, out: torch.exp2(b, out=out)

@@ -7,6 +7,13 @@ per input than that, i.e. at most 10 ms per input at B = N = 1000 (chapter 4.6 p
 measures but asserts nothing on it). On a loaded machine, compare with ``--threads 1``: two
 threads competing with other work can be slower than one.
 
+The limit on this CPU: the second moments need, per input and per pair a <= c of the E outputs,
+the N x N matrix Q_ac of PILCO's moment matching (Section 4.6.2; one exponential per entry) and its
+weighted sum with Ky^-1's pair weights (one multiply-add per entry): B E (E + 1) / 2 N^2 float64
+exponentials and as many multiply-adds, 6 x 10^9 of each at the defaults. The benchmark times
+both on 10^6 numbers in cache (``limits.exponential_seconds``) and prints that limit and the
+ratio of its own time to it: what no implementation of the same arithmetic can beat here.
+
     python benchmarks/moment_matching.py [--b 1000] [--n 1000] [--repeats 3] [--chunk 8]
 """
 from __future__ import annotations
@@ -21,6 +28,8 @@ import torch
 from lgp_minimal import GP
 from lgp_minimal.propagation import moment_matching
 
+from limits import describe_machine, exponential_seconds
+
 TARGET_S_PER_INPUT = 0.1 / 10          # 10x faster than the thesis's 0.1 s per input (Section 4.6.2)
 
 
@@ -34,6 +43,7 @@ def main():
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
+    print(describe_machine())
     g = torch.Generator().manual_seed(0)
     N, D, E, B = args.n, 4, 3, args.b
     X = torch.randn(N, D, generator=g, dtype=torch.float64)
@@ -52,6 +62,15 @@ def main():
     print(f"B={B} N={N} D={D} E={E} float64, chunk {args.chunk}, threads {torch.get_num_threads()}: "
           f"median {statistics.median(times):.2f} s over {args.repeats} (all: "
           f"{', '.join(f'{t:.2f}' for t in times)}); peak RSS {rss:.0f} MB (before: {rss0:.0f} MB)")
+    weights = torch.rand(125, 1000, dtype=torch.float64)
+    per_million = {"exp": exponential_seconds(lambda b, out: torch.exp(b, out=out), dtype=torch.float64),
+                   "multiply-add": exponential_seconds(lambda b, out: torch.dot(b.view(-1), weights.view(-1)),
+                                                       dtype=torch.float64)}
+    count = B * E * (E + 1) // 2 * N * N
+    limit = count / 1e6 * (per_million["exp"] + per_million["multiply-add"])
+    print(f"float64 on 10^6 numbers in cache: exp {1e3 * per_million['exp']:.2f} ms, multiply-add "
+          f"{1e3 * per_million['multiply-add']:.2f} ms; the second moments need {count:.1e} of each: "
+          f"limit {limit:.2f} s; this run {statistics.median(times) / limit:.2f} x the limit")
     per_input = statistics.median(times) / B
     print(f"per input {per_input * 1000:.1f} ms; target <= {TARGET_S_PER_INPUT * 1000:.0f} ms "
           f"(10x the thesis's 0.1 s): {'met' if per_input <= TARGET_S_PER_INPUT else 'NOT met'}")
