@@ -75,3 +75,18 @@ def test_a_latent_scatter_has_its_colour_bar_and_axis_names():
     with pytest.raises(ValueError, match="by must be one of"):
         latent_scatter3d(ax, np.zeros((2, 3)), np.zeros(2), "speed", "t")
     plt.close(fig)
+
+
+def test_reconstruction_grid_draws_a_row_per_model_and_its_differences():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from lgp_minimal.teaching.plotting import reconstruction_grid
+    obs = np.random.default_rng(0).random((3, 6, 8, 8))
+    fig = reconstruction_grid(obs, {"AE": obs, "VAE": 0 * obs}, "t", frames=(0, 1), differences=True)
+    axes = np.array(fig.axes).reshape(5, 6)                # observation, AE, difference, VAE, difference
+    assert [ax.get_ylabel() for ax in axes[:, 0]] == ["observation", "AE", "difference", "VAE", "difference"]
+    assert np.allclose(axes[2, 0].images[0].get_array(), 0)           # a perfect reconstruction differs nowhere
+    assert np.allclose(axes[4, 1].images[0].get_array(), -obs[0, 3:6].mean(0))   # frame i_{t-1}, blank model
+    plt.close(fig)

@@ -8,6 +8,42 @@ def _np(t):
     return t.detach().cpu().numpy() if hasattr(t, "detach") else np.asarray(t)
 
 
+def reconstruction_grid(observations, reconstructions: dict, title: str, frames=(0,), differences: bool = False,
+                        size: float = 1.8):
+    """A figure of two-frame observations (n, 6, H, W) in the first row and, below, each model's
+    reconstructions of them (``reconstructions``: {name: (n, 6, H, W)}); ``frames`` says which of
+    the two frames to show per observation (0: i_t, 1: i_{t-1}). With ``differences`` a row under
+    each model shows the mean colour difference to the observation: the rods are darker than the
+    background, so a rod missing from the reconstruction is brighter there (red) and one drawn where
+    none is darker (blue)."""
+    import matplotlib.pyplot as plt
+
+    obs = _np(observations)
+    rows = [("observation", obs, False)]
+    for name, images in reconstructions.items():
+        rows.append((name, _np(images), False))
+        if differences:
+            rows.append(("difference", _np(images) - obs, True))
+    n, k = obs.shape[0], len(frames)
+    fig, axes = plt.subplots(len(rows), n * k, figsize=(size * n * k, size * len(rows)), squeeze=False,
+                             layout="constrained")                  # the title clear of the top row
+    for r, (label, images, is_difference) in enumerate(rows):
+        for i in range(n):
+            for j, f in enumerate(frames):
+                ax, frame = axes[r, k * i + j], images[i, 3 * f:3 * f + 3]
+                if is_difference:
+                    ax.imshow(frame.mean(0), cmap="RdBu_r", vmin=-0.5, vmax=0.5)
+                else:
+                    ax.imshow(frame.transpose(1, 2, 0).clip(0, 1))
+                if r == 0 and k > 1:
+                    ax.set_title(["i_t", "i_{t-1}"][f], fontsize=8)
+        axes[r, 0].set_ylabel(label, fontsize=8)
+    for ax in axes.ravel():
+        ax.set_xticks([]), ax.set_yticks([])
+    fig.suptitle(title)
+    return fig
+
+
 def plot_gp_1d(ax, x, mean, var, samples=None, data=None, title: str | None = None,
                color: str = "C0"):
     """Mean, the 95% band mean +- 2 std, optional samples (S, M) and data (x, y) of a 1-D GP.
