@@ -349,8 +349,8 @@ def build_differs(source: dict) -> str:
 def provenance(script: str, started: float) -> dict:
     """What an experiment record says about its run: the command, the library's code version, the
     machine, the seconds since ``started`` (a ``time.perf_counter()``) and the stored models it
-    was served (``trained_models.served_models``)."""
-    from .trained_models import served_models
+    was served (``store.served_models``)."""
+    from .store import served_models
 
     return {"command": f"python experiments/{Path(script).name}", "code": code_version(),
             "machine": machine(), "seconds": round(time.perf_counter() - started, 1), "models": served_models()}

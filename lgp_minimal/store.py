@@ -34,6 +34,17 @@ RESTORE_HINT = ("restore it with `git checkout -- models/`, rebuild the store wi
                 "or train the model yourself with LGP_RETRAIN=1")
 
 
+# every stored model this process was served, by store key: its name and the sha256 of its file (an
+# experiment's record keeps them, so that a record made with models the store no longer holds is named)
+SERVED: dict[str, dict] = {}
+
+
+def served_models() -> dict[str, dict]:
+    """{store key: {"name", "sha256"}} of the stored models this process loaded so far
+    (``trained_models.get_model`` notes each one it serves from the store)."""
+    return {k: dict(v) for k, v in sorted(SERVED.items())}
+
+
 class StoreError(ValueError):
     """A stored model that must not be loaded: damaged, edited, or stored for other settings."""
 

@@ -55,16 +55,6 @@ class Obtained:
     trained_on: str = ""
 
 
-# every stored model this process was served, by store key: its name and the sha256 of its file (an
-# experiment's record keeps them, so that a record made with models the store no longer holds is named)
-SERVED: dict[str, dict] = {}
-
-
-def served_models() -> dict[str, dict]:
-    """{store key: {"name", "sha256"}} of the stored models this process loaded so far."""
-    return {k: dict(v) for k, v in sorted(SERVED.items())}
-
-
 RETRAIN_VALUES = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False, "": False}
 
 
@@ -97,7 +87,7 @@ def get_model(recipe: Recipe, device=None, progress: bool = True, use_store: boo
         if found is not None:
             payload, entry = found
             model, history = from_payload(recipe, payload, device, progress)
-            SERVED[recipe.key] = {"name": recipe.name, "sha256": entry["sha256"]}
+            store.SERVED[recipe.key] = {"name": recipe.name, "sha256": entry["sha256"]}
             return Obtained(recipe, model, history, "store", entry["trained"]["seconds"],
                             entry["trained"]["machine"])
     # one process at a time trains or fits a recipe; another that asks for it meanwhile waits,

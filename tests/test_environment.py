@@ -50,3 +50,15 @@ def test_the_folders_beside_the_package_come_from_one_root():
     assert EXPERIMENTS_DIR == paths.REPO_ROOT / "experiments" / "results"
     computed = [p for p in SOURCES if re.search(r"parents\[\d\]|\.parent\.parent", p.read_text()) and p.name != "paths.py"]
     assert not computed, [p.name for p in computed]
+
+
+@pytest.mark.parametrize("name", ["results", "provenance", "paths", "files", "store"])
+def test_the_artefact_modules_import_nothing_of_the_training_stack(name):
+    training = {"trained_models", "latent_training", "model_kinds", "training_scheme", "autoencoders", "agents",
+                "control", "swing_up", "transfer", "objectives", "recipes", "dynamics", "latent_model"}
+    tree = ast.parse((PACKAGE / f"{name}.py").read_text())
+    imported = {node.module.split(".")[0] for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+    imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.level == 1
+                 and node.module is None for alias in node.names}
+    assert not imported & training, sorted(imported & training)

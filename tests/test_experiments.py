@@ -82,7 +82,7 @@ def test_every_shipped_record_was_made_with_the_stored_models_the_book_serves():
 def test_an_experiment_record_names_the_stored_models_it_was_served(monkeypatch):
     from lgp_minimal import trained_models
     from lgp_minimal.results import provenance
-    monkeypatch.setattr(trained_models, "SERVED", {})
+    monkeypatch.setattr(trained_models.store, "SERVED", {})
     recipe = next(r for r in trained_models_recipes() if r.kind == "physical_gp")
     got = trained_models.get_model(recipe, progress=False)
     assert got.source == "store"
