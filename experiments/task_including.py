@@ -54,7 +54,7 @@ import gymnasium
 import numpy as np
 import torch
 
-from lgp_minimal import get_device
+from lgp_minimal import envs, get_device
 from lgp_minimal.agents import BOOK_PROPAGATION, relative_readout, run_episodes, steps_up
 from lgp_minimal.data import cache_dir
 from lgp_minimal.latent_training import latent_multistep_errors, train_joint
@@ -80,6 +80,7 @@ STEPS_AHEAD = 5                    # k of the multi-step term: 5 model steps (0.
 REWARD_WEIGHT = 10.0               # PlaNet's weight of its reward head
 HORIZON = 10                       # Fig. 5.20's prediction steps
 PLANET_REPEAT = 8                  # PlaNet's action repeat on cartpole: one model step 8 x 0.02 s
+ENV_STEP_S = {CARTPOLE: envs.system(CARTPOLE).tau, PENDULUM: envs.system(PENDULUM).dt}   # seconds per env step
 
 
 def sizes(budget, start=None) -> dict:
@@ -176,6 +177,10 @@ def measure(budget) -> list[dict]:
     def row(env_id, name, seed):
         key = row_key(env_id, name, seed, budget)
         out = cached_row(cache, key, lambda: lever_row(env_id, name, seed, budget, device, cache / key))
+        # the seconds of one model step, from the lever's recipe: steps of levers at other action
+        # repeats are compared in seconds
+        repeat = base_recipe(env_id, name, budget, seed).config["data"]["action_repeat"]
+        out["data"]["model_step_s"] = repeat * ENV_STEP_S[env_id]
         print(out["quantity"], out["value"], out["note"], flush=True)
         rows.append(out)
         return out
