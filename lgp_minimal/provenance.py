@@ -30,9 +30,12 @@ def cpu_model() -> str:
 
 def machine() -> str:
     """This machine in words (for the manifest, the experiment records and the chapters' model
-    tables): the processor, its cores and torch's threads."""
-    return (f"{cpu_model()}, {platform.machine()} {platform.system()}, {os.cpu_count()} CPU cores, "
-            f"{torch.get_num_threads()} torch threads, torch {torch.__version__}")
+    tables): the processor and the vector instructions torch's kernels use on it (one "AMD EPYC"
+    may have AVX2 or AVX-512, and float32 sums round differently with each), its cores and
+    torch's threads."""
+    return (f"{cpu_model()} ({torch.backends.cpu.get_cpu_capability()}), {platform.machine()} "
+            f"{platform.system()}, {os.cpu_count()} CPU cores, {torch.get_num_threads()} torch threads, "
+            f"torch {torch.__version__}")
 
 
 def without_threads(machine_text: str) -> str:

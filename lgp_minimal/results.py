@@ -13,6 +13,7 @@ write the same records, with the code version, machine and duration, into ``expe
 from __future__ import annotations
 
 import json
+import re
 import time
 import warnings
 from pathlib import Path
@@ -201,8 +202,6 @@ def verdict_disagreements(nb: dict, record: dict) -> list[str]:
 def build_status(status: str) -> str:
     """A chapter's build status in one short line: "ok", or where it failed and with what error
     (not the failing cell's source), e.g. "failed at cell 12 (KeyboardInterrupt)"."""
-    import re
-
     if not status.startswith("FAILED"):
         return _md(status)
     cell = re.search(r"\bcell (\d+)", status)
@@ -341,9 +340,12 @@ def build_differs(source: dict) -> str:
     is not compared (every later commit would differ): the record names its own."""
     from .provenance import without_threads
 
-    if source.get("machine") and without_threads(source["machine"]) != without_threads(machine()):
-        return f"on another processor ({without_threads(machine())})"
-    return ""
+    if not source.get("machine"):
+        return ""
+    theirs, ours = without_threads(source["machine"]), without_threads(machine())
+    if " (" not in theirs.split(",")[0]:          # a record from before machine() named the vector instructions
+        ours = re.sub(r" \([^)]*\)", "", ours, count=1)
+    return f"on another processor ({ours})" if theirs != ours else ""
 
 
 def provenance(script: str, started: float) -> dict:

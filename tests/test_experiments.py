@@ -251,3 +251,15 @@ def test_a_record_repeats_here_only_with_this_machine_and_float32_mean(monkeypat
     assert not provenance.same_arithmetic({"machine": here, "float32_mean": "one pass"})
     monkeypatch.setattr(posterior, "ONE_PASS", False)
     assert provenance.same_arithmetic({"machine": here})
+
+
+def test_the_machine_names_its_vector_instructions_and_old_records_still_compare():
+    import torch
+    from lgp_minimal.provenance import machine, same_arithmetic
+    from lgp_minimal.results import build_differs
+    assert f"({torch.backends.cpu.get_cpu_capability()})" in machine()
+    old = re.sub(r" \([^)]*\)", "", machine(), count=1)               # a record made before it said so
+    assert build_differs({"machine": old}) == ""                      # the same processor, as far as it says
+    assert not same_arithmetic({"machine": old})                      # but not known to round the same
+    other = machine().replace(f"({torch.backends.cpu.get_cpu_capability()})", "(AVX1024)")
+    assert build_differs({"machine": other}).startswith("on another processor")
