@@ -44,6 +44,16 @@ def without_threads(machine_text: str) -> str:
     return re.sub(r", \d+ torch threads", "", machine_text)
 
 
+def same_processor(machine_text: str) -> bool:
+    """Whether a ``machine()`` string names this machine's processor, whatever share of its cores
+    (torch threads) it had. A string from before ``machine()`` named the vector instructions is
+    compared by the processor's name alone."""
+    theirs, ours = without_threads(machine_text), without_threads(machine())
+    if " (" not in theirs.split(",")[0]:
+        ours = re.sub(r" \([^)]*\)", "", ours, count=1)
+    return theirs == ours
+
+
 def float32_mean() -> str:
     """How this installation computes float32 GP means (``Posterior.predict_mean``): the one-pass
     loop's name (``posterior.ONE_PASS_ARITHMETIC``, ``gauss_transform``) or "torch operations"

@@ -21,7 +21,7 @@ from typing import Callable
 
 from .files import atomic_write, env_path
 from .paths import REPO_ROOT, RESULTS_ENV_VAR
-from .provenance import code_version, machine
+from .provenance import code_version, machine, same_processor, without_threads
 
 EXPERIMENTS_DIR = REPO_ROOT / "experiments" / "results"
 
@@ -216,43 +216,52 @@ def verdict_kind(judged: str) -> str:
     return judged.split(" (")[0].split(";")[0]
 
 
-def summary_tables(results: list[dict], chapter_times: dict | None = None,
-                   link: Callable[[str], str] = str, row_link: Callable[[str], str] = str) -> list[str]:
-    """Markdown lines, in sections separated by an empty line: every chapter's build (time, budget,
-    device, status, when) and the total (when ``chapter_times`` are given); how many rows each kind
-    of verdict has; the rows beside a thesis value with their :func:`verdict`; the rows without
-    one. A row a record holds twice (the same quantity, value and note) is shown once. ``link``
-    turns a chapter's name into what its cell shows in the first table (e.g. a link to its page),
-    ``row_link`` in the others."""
-    lines = []
+def summary_sections(results: list[dict], chapter_times: dict | None = None,
+                     link: Callable[[str], str] = str, row_link: Callable[[str], str] = str) -> dict[str, list[str]]:
+    """The summary's Markdown tables, each a list of lines: ``builds``, every chapter's build (time,
+    budget, device, status, when) and the total (empty without ``chapter_times``); ``verdicts``,
+    how many rows each kind of verdict has; ``beside``, the rows beside a thesis value with their
+    :func:`verdict`; ``other``, the rows without one. A row a record holds twice (the same
+    quantity, value and note) is shown once. ``link`` turns a chapter's name into what its cell
+    shows in the builds table (e.g. a link to its page), ``row_link`` in the others."""
+    builds = []
     if chapter_times:
-        lines += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
-        lines += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {build_status(t['status'])} | "
-                  f"{t['built']} |" for name, t in sorted(chapter_times.items())]
+        builds += ["| chapter | build time (min) | budget | device | status | built |", "|---|---|---|---|---|---|"]
+        builds += [f"| {link(name)} | {t['seconds'] / 60:.1f} | {t['budget']} | {t['device']} | {build_status(t['status'])} | "
+                   f"{t['built']} |" for name, t in sorted(chapter_times.items())]
         budgets = sorted({t["budget"] for t in chapter_times.values()})
         total = sum(t["seconds"] for t in chapter_times.values())
-        lines += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |", ""]
-    seen, beside, other = set(), [], []
+        builds += [f"| total | {total / 60:.1f} | {', '.join(budgets)} | | | |"]
+    seen, beside, other, counts = set(), [], [], {}
     for r in results:
         for row in r["rows"]:
             key = (r["chapter"], _md(row["quantity"]), _md(row["value"]), _md(row["note"]))
-            if key not in seen:
-                seen.add(key)
-                (beside if row.get("thesis") is not None else other).append((r, row))
-    counts = {}
-    for r, row in beside:
-        kind = verdict_kind(verdict(row, r["budget"]))
-        counts[kind] = counts.get(kind, 0) + 1
-    lines += ["| verdict | rows beside a thesis value |", "|---|---|"]
-    lines += [f"| {kind} | {n} |" for kind, n in sorted(counts.items(), key=lambda kv: -kv[1])]
-    lines += [f"| total | {len(beside)} |", ""]
-    lines += ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | {_md(row['thesis'])} | "
-              f"{verdict(row, r['budget'])} | {r['budget']} | {_md(row['note'])} |" for r, row in beside]
-    lines += ["", "| chapter | quantity | ours | budget | note |", "|---|---|---|---|---|"]
-    lines += [f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | {r['budget']} | "
-              f"{_md(row['note'])} |" for r, row in other]
-    return lines
+            if key in seen:
+                continue
+            seen.add(key)
+            if row.get("thesis") is None:
+                other.append(f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | "
+                             f"{r['budget']} | {_md(row['note'])} |")
+                continue
+            judged = verdict(row, r["budget"])
+            counts[verdict_kind(judged)] = counts.get(verdict_kind(judged), 0) + 1
+            beside.append(f"| {row_link(r['chapter'])} | {_md(row['quantity'])} | {_md(row['value'])} | "
+                          f"{_md(row['thesis'])} | {judged} | {r['budget']} | {_md(row['note'])} |")
+    verdicts = ["| verdict | rows beside a thesis value |", "|---|---|",
+                *[f"| {kind} | {n} |" for kind, n in sorted(counts.items(), key=lambda kv: -kv[1])],
+                f"| total | {len(beside)} |"]
+    return {"builds": builds, "verdicts": verdicts,
+            "beside": ["| chapter | quantity | ours | thesis | verdict | budget | note |", "|---|---|---|---|---|---|---|",
+                       *beside],
+            "other": ["| chapter | quantity | ours | budget | note |", "|---|---|---|---|---|", *other]}
+
+
+def summary_tables(results: list[dict], chapter_times: dict | None = None,
+                   link: Callable[[str], str] = str, row_link: Callable[[str], str] = str) -> list[str]:
+    """Markdown lines: the tables of :func:`summary_sections` that have rows, separated by empty
+    lines."""
+    sections = summary_sections(results, chapter_times, link, row_link)
+    return [line for table in sections.values() if table for line in (*table, "")][:-1]
 
 
 class DamagedRecordError(ValueError):
@@ -338,14 +347,9 @@ def build_differs(source: dict) -> str:
     processor counts, not the share of its cores a process had: float32 planning rounds
     differently on another processor, so a live episode may then drift from the record's. The code
     is not compared (every later commit would differ): the record names its own."""
-    from .provenance import without_threads
-
-    if not source.get("machine"):
+    if not source.get("machine") or same_processor(source["machine"]):
         return ""
-    theirs, ours = without_threads(source["machine"]), without_threads(machine())
-    if " (" not in theirs.split(",")[0]:          # a record from before machine() named the vector instructions
-        ours = re.sub(r" \([^)]*\)", "", ours, count=1)
-    return f"on another processor ({ours})" if theirs != ours else ""
+    return f"on another processor ({without_threads(machine())})"
 
 
 def provenance(script: str, started: float) -> dict:

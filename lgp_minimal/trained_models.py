@@ -40,7 +40,6 @@ from .recipes import STORED_BUDGET, Recipe, book_recipes
 from .stored_form import gp_from_state as _gp_from_state  # noqa: F401  (its name here before stored_form)
 
 
-
 @dataclass
 class Obtained:
     """A recipe's model with its training history. ``source``: "store" (shipped with the book),

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import nbformat
 
-from ..results import build_status, load_results, summary_tables
+from ..results import build_status, load_results, summary_sections
 from .chapters import chapter_title
 
 PARTS = (("Start here", ("01", "02")), ("Chapter 3: foundations", ("03",)),
@@ -184,8 +184,8 @@ def failure_banner(status: str, name: str) -> str:
 def _prepare(nb: nbformat.NotebookNode, title: str, failure: str | None = None, name: str = "",
              stems: list[str] = ()) -> nbformat.NotebookNode:
     """Fold the input of the cells that are plumbing (the first code cell: imports, seeds, budget;
-    the cells that record results for the summary; the checks, :func:`is_check_cell`), give every figure an alt text and a caption
-    (:func:`figure_caption`), and link the mentions of the other chapters of ``stems``. A chapter
+    the cells that record results for the summary; the checks, :func:`is_check_cell`), give every
+    figure an alt text and a caption (:func:`figure_caption`), and link the mentions of the other chapters of ``stems``. A chapter
     whose build failed (``failure``: its status) opens with :func:`failure_banner`, and its error
     outputs keep one line (the error, without the build machine's traceback)."""
     if failure:
@@ -235,13 +235,8 @@ def short_name(name: str) -> str:
 
 def results_markdown(results: list[dict], chapter_times: dict) -> str:
     """The Results page: the chapters' build status, then every recorded row with its verdict."""
-    tables = summary_tables(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)",
-                            row_link=lambda name: f"[{short_name(name)}]({name}.ipynb)")
-    blank = [i for i, line in enumerate(tables) if line == ""]
-    cuts = ([0] if not chapter_times else [0, blank.pop(0) + 1]) + [b + 1 for b in blank] + [len(tables)]
-    sections = [tables[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
-    builds = sections.pop(0) if chapter_times else []
-    counts, beside, other = sections
+    tables = summary_sections(results, chapter_times, link=lambda name: f"[{name}]({name}.ipynb)",
+                              row_link=lambda name: f"[{short_name(name)}]({name}.ipynb)")
     machines = sorted({t.get("machine", "a machine not recorded") for t in chapter_times.values()})
     lines = ["# Results beside the thesis", "",
              "Every number the chapters recorded in this build: first how the rows that have a value in "
@@ -258,10 +253,10 @@ def results_markdown(results: list[dict], chapter_times: dict) -> str:
              *([f"The chapters were built on {'; '.join(machines)}. Float32 planning rounds differently "
                 "on other processors, so an episode's return may differ there in its later digits or "
                 "more (chapter 5.8 compares its live episode with the recorded one).", ""] if machines else []),
-             *(["## The chapters of this build", "", *builds] if builds else []),
-             "## Beside the thesis, in sum", "", *counts,
-             "## Beside the thesis, row by row", "", *beside,
-             "## The book's other measurements", "", *other]
+             *(["## The chapters of this build", "", *tables["builds"], ""] if tables["builds"] else []),
+             "## Beside the thesis, in sum", "", *tables["verdicts"], "",
+             "## Beside the thesis, row by row", "", *tables["beside"], "",
+             "## The book's other measurements", "", *tables["other"]]
     return "\n".join(lines) + "\n"
 
 
